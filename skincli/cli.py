@@ -1,0 +1,92 @@
+"""The command line: ``skincli inspect|render|weights|export|compare|batch``.
+
+Each command lives in ``skincli/commands/<name>.py`` and imports its heavy
+dependencies (pyrender, trimesh, numba) inside the command, so ``skincli --help``
+starts fast. Input problems print one line ``skincli: error: FILE[:PLACE]: what is
+wrong`` and exit 1; ``--debug`` shows the traceback instead.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+import click
+
+# name -> module in skincli.commands that defines a click command of that name.
+COMMANDS = {
+    "inspect": "inspect",
+    "render": "render",
+    "weights": "weights",
+    "export": "export",
+    "compare": "compare",
+    "batch": "batch",
+}
+
+
+class LazyGroup(click.Group):
+    """Imports a command's module only when that command runs (or --help lists it)."""
+
+    def list_commands(self, ctx):
+        return [name for name in COMMANDS if self._module(name) is not None]
+
+    def get_command(self, ctx, name):
+        module = self._module(name)
+        return getattr(module, name + "_command", None) if module else None
+
+    @staticmethod
+    def _module(name):
+        if name not in COMMANDS:
+            return None
+        try:
+            return importlib.import_module(f"skincli.commands.{COMMANDS[name]}")
+        except ModuleNotFoundError as error:
+            if error.name == f"skincli.commands.{COMMANDS[name]}":
+                return None  # command not built yet
+            raise
+
+
+@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.option("--debug", is_flag=True, help="Show tracebacks instead of one-line errors.")
+@click.option("-q", "--quiet", is_flag=True, help="No progress or notes on stderr.")
+@click.option("--strict", is_flag=True, help="Treat warnings about the input as errors.")
+@click.version_option(package_name="skincli")
+@click.pass_context
+def cli(ctx, debug, quiet, strict):
+    """Render, inspect and export skeletal animation.
+
+    With no RIG argument the commands use the bundled cat (assets/cat). A RIG is a
+    native rig folder, a glTF 2.0 file (.glb/.gltf) or a BVH file.
+    """
+    ctx.ensure_object(dict)
+    ctx.obj.update(debug=debug, quiet=quiet, strict=strict)
+
+
+def main(argv=None) -> int:
+    from .errors import SkincliError
+
+    args = sys.argv[1:] if argv is None else list(argv)
+    debug = "--debug" in args
+    try:
+        cli.main(args=args, prog_name="skincli", standalone_mode=False)
+    except click.exceptions.Abort:
+        click.echo("skincli: interrupted", err=True)
+        return 130
+    except click.ClickException as error:
+        error.show()
+        return error.exit_code
+    except click.exceptions.Exit as done:
+        return done.exit_code
+    except SkincliError as error:
+        if debug:
+            raise
+        click.echo(f"skincli: error: {error}", err=True)
+        return 1
+    except KeyboardInterrupt:
+        click.echo("skincli: interrupted", err=True)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

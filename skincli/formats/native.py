@@ -1,0 +1,321 @@
+"""skincli's native rig files: a folder holding a Wavefront OBJ mesh, a ``.skel``
+skeleton, ``.anim`` clips and a ``.weights`` skin. All are line-based text with ``#``
+comments and a version line; docs/formats.md describes each with an example.
+
+A skeleton line gives a joint's inverse bind pose, as skinning uses it; the rest pose
+relative to the parent, which the rig model keeps, is derived from those here.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .. import quat
+from ..errors import Findings, SkincliError
+from ..pose import local_matrices
+from ..rig import INTERPOLATION_NAMES, Clip, Mesh, Rig, Skeleton, Skin
+from .obj import read_obj, write_obj
+from .text import Lines, atomic_write_text, format_numbers
+
+SKELETON_VERSION = "skincli-skeleton 1"
+ANIMATION_VERSION = "skincli-animation 1"
+WEIGHTS_VERSION = "skincli-weights 1"
+# Declared counts above these are refused before anything is allocated.
+MAX_JOINTS = 65536
+MAX_FRAMES = 10_000_000
+MAX_VERTICES = 50_000_000
+MAX_INFLUENCES = 64
+
+
+# ---------------------------------------------------------------- skeleton
+
+
+def read_skeleton(path, findings: Findings | None = None):
+    """-> (Skeleton, inverse_bind (J, 4, 4)). Joints may be listed in any order; they
+    are reordered once so that parents come first."""
+    lines = Lines.open(path, SKELETON_VERSION)
+    count = lines.header_int("joints", MAX_JOINTS)
+    names, parent_names, values, where = [], [], [], []
+    for _ in range(count):
+        line_no, fields = lines.next_fields(f"joint {len(names)}")
+        if fields[0] != "joint" or len(fields) not in (10, 13):
+            raise lines.error(line_no, "expected 'joint NAME PARENT tx ty tz qx qy qz qw "
+                              "[sx sy sz]'", "SKELETON_SYNTAX")
+        if fields[1] in names:
+            raise lines.error(line_no, f"joint {fields[1]!r} declared twice", "SKELETON_DUPLICATE_JOINT")
+        names.append(fields[1])
+        parent_names.append(fields[2])
+        values.append(lines.floats(line_no, fields[3:]))
+        where.append(line_no)
+    lines.expect_end()
+    parents = []
+    for name, parent, line_no in zip(names, parent_names, where):
+        if parent == "-":
+            parents.append(-1)
+        elif parent in names:
+            parents.append(names.index(parent))
+        else:
+            raise lines.error(line_no, f"joint {name!r}: unknown parent {parent!r}",
+                              "SKELETON_UNKNOWN_PARENT")
+    order = topological_order(np.array(parents), names, lines.path)
+    names = [names[j] for j in order]
+    remap = np.empty(len(order), np.int32)
+    remap[order] = np.arange(len(order))
+    parents = np.array([-1 if parents[j] < 0 else remap[parents[j]] for j in order], np.int32)
+    rows = [values[j] for j in order]
+    inverse_bind = _inverse_bind_matrices(rows, [names[i] for i in range(len(names))],
+                                          [where[j] for j in order], lines)
+    return skeleton_from_inverse_bind(names, parents, inverse_bind), inverse_bind
+
+
+def _inverse_bind_matrices(rows, names, where, lines: "Lines") -> np.ndarray:
+    translations = np.array([r[:3] for r in rows]).reshape(-1, 3)
+    rotations = np.array([r[3:7] for r in rows]).reshape(-1, 4)
+    norms = np.linalg.norm(rotations, axis=1)
+    for j in np.flatnonzero(norms < 1e-12):
+        raise lines.error(where[j], f"joint {names[j]!r}: zero quaternion", "QUATERNION_ZERO")
+    scales = None
+    if any(len(r) == 10 for r in rows):
+        scales = np.array([r[7:10] if len(r) == 10 else [1.0, 1.0, 1.0] for r in rows])
+        for j in np.flatnonzero(np.any(np.abs(scales) < 1e-12, axis=1)):
+            raise lines.error(where[j], f"joint {names[j]!r}: zero scale makes the inverse "
+                              "bind matrix singular", "SKIN_IBM_SINGULAR")
+    return local_matrices(translations, quat.normalize(rotations), scales)
+
+
+def skeleton_from_inverse_bind(names, parents, inverse_bind) -> Skeleton:
+    """The rest pose (local to each parent) whose global transforms invert ``inverse_bind``."""
+    bind = np.linalg.inv(inverse_bind)
+    parent_bind = np.where((parents >= 0)[:, None, None], bind[np.maximum(parents, 0)], np.eye(4))
+    local = np.linalg.inv(parent_bind) @ bind
+    translations = local[:, :3, 3].copy()
+    linear = local[:, :3, :3]
+    scales = np.linalg.norm(linear, axis=1)
+    rotations = quat.from_matrix(linear / scales[:, None, :])
+    has_scale = not np.allclose(scales, 1.0, atol=1e-9)
+    return Skeleton(list(names), parents, translations, rotations, scales if has_scale else None)
+
+
+def topological_order(parents: np.ndarray, names, path) -> list[int]:
+    """Joint order with every parent before its children (depth-first, stable).
+    A cycle is an error naming one joint on it."""
+    children = {j: [] for j in range(-1, len(parents))}
+    for j, p in enumerate(parents):
+        children[int(p)].append(j)
+    order, stack = [], list(reversed(children[-1]))
+    while stack:
+        j = stack.pop()
+        order.append(j)
+        stack.extend(reversed(children[j]))
+    if len(order) < len(parents):
+        on_cycle = min(set(range(len(parents))) - set(order))
+        raise SkincliError(f"joint {names[on_cycle]!r}: its parents form a cycle", path,
+                           code="SKELETON_CYCLE")
+    return order
+
+
+def write_skeleton(path, skeleton: Skeleton, inverse_bind: np.ndarray) -> None:
+    out = [SKELETON_VERSION,
+           "# joint NAME PARENT  inverse bind pose: tx ty tz  qx qy qz qw",
+           "# PARENT is '-' for a root; quaternions are (x, y, z, w); Y is up.",
+           f"joints {skeleton.joint_count}"]
+    translations = inverse_bind[:, :3, 3]
+    rotations = quat.from_matrix(inverse_bind[:, :3, :3])
+    for j, name in enumerate(skeleton.names):
+        parent = "-" if skeleton.parents[j] < 0 else skeleton.names[skeleton.parents[j]]
+        out.append(f"joint {name} {parent} {format_numbers(translations[j])} "
+                   f"{format_numbers(rotations[j])}")
+    atomic_write_text(path, "\n".join(out) + "\n")
+
+
+# ---------------------------------------------------------------- animation
+
+
+def read_animations(path, skeleton: Skeleton, findings: Findings | None = None) -> list[Clip]:
+    """Every clip of a ``.anim`` file; each frame lists every joint by name."""
+    lines = Lines.open(path, ANIMATION_VERSION)
+    clips = []
+    while not lines.at_end():
+        clips.append(_read_clip(lines, skeleton))
+    if not clips:
+        raise lines.error(None, "no clip in file", "ANIMATION_EMPTY")
+    return clips
+
+
+def _read_clip(lines: "Lines", skeleton: Skeleton) -> Clip:
+    name = lines.header_word("clip")
+    fps = lines.header_float("fps")
+    if not fps > 0:
+        raise lines.error(lines.line_no, f"clip {name!r}: fps must be positive", "ANIMATION_FPS")
+    frames = lines.header_int("frames", MAX_FRAMES)
+    mode = lines.header_word("interpolation").lower()
+    if mode not in ("linear", "step"):
+        raise lines.error(lines.line_no, f"unknown interpolation {mode!r} (linear or step)",
+                          "ANIMATION_SAMPLER_INVALID_INTERPOLATION")
+    J = skeleton.joint_count
+    values = np.empty((frames, J, 7))
+    for f in range(frames):
+        line_no, fields = lines.next_fields(f"clip {name!r} frame {f}")
+        if fields != ["frame", str(f)]:
+            raise lines.error(line_no, f"clip {name!r}: expected 'frame {f}'", "ANIMATION_SYNTAX")
+        for j, joint in enumerate(skeleton.names):
+            line_no, fields = lines.next_fields(f"clip {name!r} frame {f} joint {joint!r}")
+            if fields[0] != joint:
+                raise lines.error(line_no, f"clip {name!r} frame {f}: expected joint {joint!r}, "
+                                  f"found {fields[0]!r} (joints in skeleton order)",
+                                  "ANIMATION_JOINT_MISMATCH")
+            if len(fields) != 8:
+                raise lines.error(line_no, f"joint {joint!r}: expected 7 numbers "
+                                  "(tx ty tz qx qy qz qw)", "ANIMATION_SYNTAX")
+            values[f, j] = lines.floats(line_no, fields[1:])
+            if np.linalg.norm(values[f, j, 3:]) < 1e-12:
+                raise lines.error(line_no, f"joint {joint!r}: zero quaternion", "QUATERNION_ZERO")
+    rotations = quat.normalize(values[..., 3:])
+    interpolation = np.full((J, 3), INTERPOLATION_NAMES[mode], np.uint8)
+    return Clip(name, np.arange(frames) / fps, values[..., :3].copy(), rotations, None, fps,
+                interpolation)
+
+
+def write_animations(path, skeleton: Skeleton, clips: list[Clip]) -> None:
+    out = [ANIMATION_VERSION,
+           "# Local joint transforms relative to the parent, one block per key frame:",
+           "# JOINT tx ty tz qx qy qz qw   (every joint, in skeleton order)"]
+    for clip in clips:
+        mode = "step" if np.all(clip.interpolation == 1) else "linear"
+        out += ["", f"clip {clip.name}", f"fps {clip.fps:g}", f"frames {clip.frame_count}",
+                f"interpolation {mode}"]
+        for f in range(clip.frame_count):
+            out.append(f"frame {f}")
+            for j, joint in enumerate(skeleton.names):
+                out.append(f"{joint} {format_numbers(clip.translations[f, j])} "
+                           f"{format_numbers(clip.rotations[f, j])}")
+    atomic_write_text(path, "\n".join(out) + "\n")
+
+
+# ---------------------------------------------------------------- weights
+
+
+def read_weights(path, joint_count: int, findings: Findings | None = None):
+    """-> (indices (V, K) int32, weights (V, K) float64), rows renormalized to sum 1."""
+    lines = Lines.open(path, WEIGHTS_VERSION)
+    vertices = lines.header_int("vertices", MAX_VERTICES)
+    influences = lines.header_int("influences", MAX_INFLUENCES)
+    first_line = lines.line_no + 1
+    table = lines.number_table(vertices, 2 * influences, "vertex")
+    indices_f, weights = table[:, 0::2], table[:, 1::2]
+    bad = (indices_f != np.round(indices_f)) | (indices_f < 0) | (indices_f >= joint_count)
+    if bad.any():
+        v = int(np.argwhere(bad)[0, 0])
+        raise lines.error(first_line + v, f"vertex {v}: joint index "
+                          f"{indices_f[bad][0]:g} out of range 0..{joint_count - 1}",
+                          "ACCESSOR_JOINTS_INDEX_OOB")
+    return check_weights(indices_f.astype(np.int32), weights, lines.path, findings,
+                         place=lambda v: f"{first_line + v}: vertex {v}")
+
+
+def check_weights(indices, weights, path, findings: Findings | None, place):
+    """Negative or all-zero rows are errors; rows that do not sum to 1 are renormalized
+    with a warning. ``place(v)`` names vertex v in the file."""
+    if not np.all(np.isfinite(weights)):
+        v = int(np.argwhere(~np.isfinite(weights))[0, 0])
+        raise SkincliError("weight is not a finite number", path, place(v), "ACCESSOR_NON_FINITE")
+    if np.any(weights < 0):
+        v = int(np.argwhere(weights < 0)[0, 0])
+        raise SkincliError("negative weight", path, place(v), "ACCESSOR_WEIGHTS_NEGATIVE")
+    total = weights.sum(axis=1)
+    if np.any(total <= 0):
+        v = int(np.flatnonzero(total <= 0)[0])
+        raise SkincliError("all weights are zero", path, place(v), "ACCESSOR_WEIGHTS_ZERO")
+    off = np.abs(total - 1.0) > 2e-3
+    if off.any() and findings is not None:
+        v = int(np.flatnonzero(off)[0])
+        findings.warn("ACCESSOR_WEIGHTS_NON_NORMALIZED",
+                      f"{int(off.sum())} vertices' weights do not sum to 1 (first: sum "
+                      f"{total[v]:.6g}); renormalized", place(v))
+    return indices, weights / total[:, None]
+
+
+def write_weights(path, skin: Skin) -> None:
+    out = [WEIGHTS_VERSION,
+           "# One line per vertex, in the mesh's vertex order: JOINT WEIGHT pairs,",
+           "# joints by skeleton index; weights sum to 1.",
+           f"vertices {len(skin.indices)}", f"influences {skin.influence_count}"]
+    pairs = np.empty((len(skin.indices), 2 * skin.influence_count), dtype=object)
+    pairs[:, 0::2] = skin.indices.astype(str)
+    pairs[:, 1::2] = np.vectorize(lambda w: f"{w:.8g}", otypes=[object])(skin.weights)
+    out += [" ".join(row) for row in pairs]
+    atomic_write_text(path, "\n".join(out) + "\n")
+
+
+# ---------------------------------------------------------------- rig folders
+
+
+def find_rig_files(folder: Path) -> dict:
+    folder = Path(folder)
+
+    def one(pattern, required=True):
+        found = sorted(folder.glob(pattern))
+        if len(found) > 1:
+            raise SkincliError(f"several {pattern} files in a rig folder: "
+                               + ", ".join(p.name for p in found), folder, code="RIG_AMBIGUOUS")
+        if not found and required:
+            raise SkincliError(f"rig folder has no {pattern} file", folder, code="RIG_INCOMPLETE")
+        return found[0] if found else None
+
+    return {"mesh": one("*.obj", required=False), "skeleton": one("*.skel"),
+            "weights": one("*.weights", required=False),
+            "animations": sorted(folder.glob("*.anim"))}
+
+
+def load_rig(folder=None, *, mesh=None, skeleton=None, animations=(), weights=None) -> Rig:
+    """A rig from a folder, or from files named one by one (those override the folder's)."""
+    files = find_rig_files(Path(folder)) if folder is not None else {"animations": []}
+    skeleton_path = skeleton or files.get("skeleton")
+    if skeleton_path is None:
+        raise SkincliError("a skeleton file (.skel) is needed", folder, code="RIG_INCOMPLETE")
+    findings = Findings(str(skeleton_path))
+    skel, inverse_bind = read_skeleton(skeleton_path, findings)
+    clips = []
+    for anim_path in (list(animations) or files["animations"]):
+        clips += read_animations(anim_path, skel, findings)
+    mesh_path = mesh or files.get("mesh")
+    weights_path = weights or files.get("weights")
+    rig_mesh = rig_skin = None
+    if mesh_path is not None:
+        rig_mesh = read_obj(mesh_path)
+    if weights_path is not None:
+        if rig_mesh is None:
+            raise SkincliError("weights given without a mesh (.obj)", weights_path, code="RIG_INCOMPLETE")
+        indices, w = read_weights(weights_path, skel.joint_count, findings)
+        if len(indices) != rig_mesh.vertex_count:
+            raise SkincliError(f"{len(indices)} vertices' weights for a mesh of "
+                               f"{rig_mesh.vertex_count} vertices ({Path(mesh_path).name})",
+                               weights_path, code="SKIN_VERTEX_COUNT_MISMATCH")
+        rig_skin = Skin(indices, w, np.arange(skel.joint_count, dtype=np.int32), inverse_bind)
+    name = Path(folder).name if folder is not None else Path(skeleton_path).stem
+    return Rig(skel, clips, rig_mesh, rig_skin, name, str(folder or skeleton_path), findings.items)
+
+
+def save_rig(rig: Rig, folder, name: str | None = None) -> None:
+    """Write ``rig`` as a native rig folder: NAME.obj, NAME.skel, NAME.anim, NAME.weights.
+    Native skins bind every joint, in skeleton order."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    name = name or rig.name
+    skin = rig.skin
+    if skin is not None and not np.array_equal(skin.joints, np.arange(rig.skeleton.joint_count)):
+        raise SkincliError("native rig files need one bone per joint, in skeleton order")
+    inverse_bind = skin.inverse_bind if skin is not None else _rest_inverse_bind(rig)
+    write_skeleton(folder / f"{name}.skel", rig.skeleton, inverse_bind)
+    if rig.animations:
+        write_animations(folder / f"{name}.anim", rig.skeleton, rig.animations)
+    if rig.mesh is not None:
+        write_obj(folder / f"{name}.obj", rig.mesh)
+    if skin is not None:
+        write_weights(folder / f"{name}.weights", skin)
+
+
+def _rest_inverse_bind(rig: Rig) -> np.ndarray:
+    return np.linalg.inv(rig.bind_pose().matrices)

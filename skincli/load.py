@@ -1,0 +1,48 @@
+"""Loading: any supported file or folder -> a :class:`~skincli.rig.Rig`.
+
+The reader is chosen by what the path is: a folder is a native rig, ``.glb``/``.gltf``
+is glTF 2.0, ``.bvh`` is motion capture. Readers convert their format's conventions into
+skincli's (``skincli.conventions``) and nothing after them knows the format.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from .errors import SkincliError
+from .rig import Rig
+
+READERS = {".glb": "gltf", ".gltf": "gltf", ".bvh": "bvh"}
+
+
+def default_rig_path() -> Path:
+    """The bundled cat (``assets/cat``); ``SKINCLI_ASSETS`` points elsewhere."""
+    root = Path(os.environ.get("SKINCLI_ASSETS", Path(__file__).resolve().parent.parent / "assets"))
+    return root / "cat"
+
+
+def load(path=None, **files) -> Rig:
+    """Load a rig. ``path`` is a rig folder, a .glb/.gltf or a .bvh file (None: the
+    bundled cat). Native parts can be named one by one with ``mesh=``, ``skeleton=``,
+    ``animations=[...]`` and ``weights=``."""
+    from .formats import native
+
+    if files and any(files.values()):
+        return native.load_rig(path, **files)
+    path = Path(path) if path is not None else default_rig_path()
+    if path.is_dir():
+        return native.load_rig(path)
+    if not path.exists():
+        raise SkincliError("no such file or folder", path, code="FILE_NOT_FOUND")
+    reader = READERS.get(path.suffix.lower())
+    if reader == "gltf":
+        from .formats.gltf import read_gltf
+
+        return read_gltf(path)
+    if reader == "bvh":
+        from .formats.bvh import read_bvh
+
+        return read_bvh(path)
+    raise SkincliError(f"unknown file type {path.suffix!r}: give a rig folder, .glb, .gltf "
+                       "or .bvh", path, code="FILE_WRONG_FORMAT")

@@ -1,0 +1,158 @@
+"""Sampling: a clip's keys at any times -> local joint transforms.
+
+Vectorized over all requested times and joints at once. Edge cases, named where they
+are handled: a time before the first key holds the first key and one after the last
+holds the last (clamp), or wraps into the clip (loop); a time exactly on a key returns
+that key; a clip of one key is constant.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import quat
+from .rig import CUBICSPLINE, INTERPOLATION_NAMES, LINEAR, ROTATION, SCALE, STEP, TRANSLATION, Clip
+
+
+def wrap_times(times: np.ndarray, start: float, duration: float, loop: bool) -> np.ndarray:
+    """Map requested times into [start, start + duration]: modulo when looping,
+    clamped otherwise."""
+    times = np.asarray(times, dtype=np.float64)
+    if loop and duration > 0:
+        return start + np.mod(times - start, duration)
+    return np.clip(times, start, start + duration)
+
+
+def key_interval(key_times: np.ndarray, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For each time, the key index i with key_times[i] <= t <= key_times[i + 1] and the
+    local time u in [0, 1] within that interval. Times must already be clamped.
+
+    side="right" makes a time exactly on key k start interval k (u = 0), except on the
+    last key, which ends the last interval (u = 1).
+    """
+    last = len(key_times) - 1
+    if last == 0:
+        return np.zeros(np.shape(times), np.intp), np.zeros(np.shape(times))
+    index = np.clip(np.searchsorted(key_times, times, side="right") - 1, 0, last - 1)
+    span = key_times[index + 1] - key_times[index]
+    u = np.clip((times - key_times[index]) / span, 0.0, 1.0)
+    return index, u
+
+
+def _hermite(p0, m0, p1, m1, u, span):
+    """Cubic Hermite on one interval; tangents m are per second, hence the span factor
+    (glTF's CUBICSPLINE: "tangents scaled by the key interval")."""
+    u2, u3 = u * u, u * u * u
+    return ((2 * u3 - 3 * u2 + 1) * p0 + (u3 - 2 * u2 + u) * span * m0
+            + (-2 * u3 + 3 * u2) * p1 + (u3 - u2) * span * m1)
+
+
+def _sample_channel(values, modes, index, u, span, tangents, is_rotation):
+    """values (F, J, n) at the intervals (T,) -> (T, J, n), mixing modes per joint."""
+    last = len(values) - 1
+    a, b = values[index], values[np.minimum(index + 1, last)]
+    uu = u[:, None]
+    if is_rotation:
+        result = quat.slerp(a, b, np.broadcast_to(uu, a.shape[:-1]))
+    else:
+        result = a + (b - a) * uu[..., None]
+    step = modes == STEP
+    if step.any():
+        held = np.where((u >= 1.0)[:, None, None], b, a)
+        result[:, step] = held[:, step]
+    cubic = modes == CUBICSPLINE
+    if cubic.any() and tangents is not None:
+        tangent_in, tangent_out = tangents
+        m0, m1 = tangent_out[index], tangent_in[np.minimum(index + 1, last)]
+        curve = _hermite(a, m0, b, m1, uu[..., None], span[:, None, None])
+        if is_rotation:
+            curve = quat.normalize(curve)
+        result[:, cubic] = curve[:, cubic]
+    return result
+
+
+def sample_clip(clip: Clip, times, interpolation: str | None = None, loop: bool = False):
+    """Local joint transforms of ``clip`` at ``times`` seconds.
+
+    times: scalar or (T,). interpolation: None keeps each channel's own mode; "linear"
+    or "step" forces one mode on every channel. Returns translations (..., J, 3),
+    rotations (..., J, 4) unit, scales (..., J, 3) or None, with the shape of ``times``
+    in front.
+    """
+    scalar = np.ndim(times) == 0
+    wrapped = wrap_times(np.atleast_1d(times), clip.start, clip.duration, loop)
+    index, u = key_interval(clip.times, wrapped)
+    last = clip.frame_count - 1
+    span = clip.times[np.minimum(index + 1, last)] - clip.times[index]
+    modes = clip.interpolation
+    if interpolation is not None:
+        forced = INTERPOLATION_NAMES[interpolation]
+        if forced not in (LINEAR, STEP):
+            raise ValueError("interpolation override must be 'linear' or 'step'")
+        modes = np.full_like(modes, forced)
+    tangents = clip.tangents or {}
+    translations = _sample_channel(clip.translations, modes[:, TRANSLATION], index, u, span,
+                                   tangents.get("translation"), False)
+    rotations = _sample_channel(clip.rotations, modes[:, ROTATION], index, u, span,
+                                tangents.get("rotation"), True)
+    scales = None
+    if clip.scales is not None:
+        scales = _sample_channel(clip.scales, modes[:, SCALE], index, u, span,
+                                 tangents.get("scale"), False)
+    if scalar:
+        translations, rotations = translations[0], rotations[0]
+        scales = None if scales is None else scales[0]
+    return translations, rotations, scales
+
+
+def frame_times(clip: Clip, frames: np.ndarray) -> np.ndarray:
+    """Times in seconds of (possibly fractional) frame numbers in the clip's key rate."""
+    return clip.start + np.asarray(frames, dtype=np.float64) / clip.fps
+
+
+def parse_frames(spec: str) -> tuple[list[float] | None, tuple[float, float] | None]:
+    """A --frames spec in key-frame units: "START:STOP" (a range, both ends included,
+    resampled at the output rate), "START:STOP:STEP" or "4,8,12" or "7" (exactly those
+    frames). Returns (explicit frames, None) or (None, (start, stop))."""
+    frames: list[float] = []
+    for part in spec.split(","):
+        part = part.strip()
+        pieces = part.split(":")
+        try:
+            numbers = [float(p) for p in pieces]
+        except ValueError:
+            raise ValueError(f"bad frame spec {part!r}: use START:STOP[:STEP], N or N,M,...") from None
+        if len(pieces) == 1:
+            frames.append(numbers[0])
+        elif len(pieces) == 2 and "," not in spec:
+            if numbers[1] < numbers[0]:
+                raise ValueError(f"bad frame range {part!r}: STOP is before START")
+            return None, (numbers[0], numbers[1])
+        elif len(pieces) == 3 and numbers[2] > 0 and numbers[1] >= numbers[0]:
+            count = int(np.floor((numbers[1] - numbers[0]) / numbers[2] + 1e-9)) + 1
+            frames.extend(numbers[0] + numbers[2] * np.arange(count))
+        else:
+            raise ValueError(f"bad frame spec {part!r}: use START:STOP[:STEP], N or N,M,...")
+    return frames, None
+
+
+def output_times(clip: Clip, frames: str | None = None, fps: float | None = None,
+                 speed: float = 1.0, loop: bool = False) -> np.ndarray:
+    """The clip times (seconds) of the frames to produce.
+
+    A range (the whole clip by default) is resampled at ``fps`` output frames per second
+    of playback (default: the clip's key rate), ``speed`` times faster. Looping a whole
+    clip leaves out its last key, which repeats the first, so the output loops cleanly.
+    """
+    if speed <= 0:
+        raise ValueError("--speed must be positive")
+    explicit, span = parse_frames(frames) if frames else (None, None)
+    if explicit is not None:
+        return frame_times(clip, np.array(explicit))
+    start, stop = span if span is not None else (0.0, (clip.frame_count - 1) if clip.frame_count else 0.0)
+    t0, t1 = frame_times(clip, np.array([start, stop]))
+    step = speed / (fps or clip.fps)
+    count = int(np.floor((t1 - t0) / step + 1e-9)) + 1
+    if loop and span is None and count > 1:
+        count -= 1 if np.isclose(t0 + (count - 1) * step, t1) else 0
+    return t0 + step * np.arange(max(count, 1))

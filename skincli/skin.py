@@ -1,0 +1,90 @@
+"""Skinning: bind-pose vertices and a pose -> deformed vertices.
+
+Linear blend skinning, p' = Σ_k w_k M_{i_k} p with M = T B^-1 (``pose.skinning_matrices``),
+in plain numpy: the per-vertex matrix is accumulated one influence at a time, so no
+(V, K, 3, 4) temporary is built. Normals use the same blended matrix and are
+renormalized, as three.js and Blender do for LBS. Other methods (``dqs``, ``cor``) live in
+their own modules and share everything up to the kernel.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import SkincliError
+from .pose import skinning_matrices
+from .rig import Mesh, Pose, Skin
+
+METHODS = ("lbs", "dqs", "cor")
+
+
+def limit_influences(indices: np.ndarray, weights: np.ndarray, max_influences: int | None):
+    """Keep each vertex's ``max_influences`` largest weights, renormalized to sum 1.
+
+    A vertex whose kept weights sum to 0 (every weight was zero) keeps its strongest
+    slot at weight 1 rather than dividing by zero.
+    """
+    if max_influences is None or max_influences >= indices.shape[1]:
+        return indices, weights
+    if max_influences < 1:
+        raise SkincliError(f"--max-influences must be at least 1, got {max_influences}")
+    order = np.argsort(-weights, axis=1, kind="stable")[:, :max_influences]
+    kept_indices = np.take_along_axis(indices, order, axis=1)
+    kept_weights = np.take_along_axis(weights, order, axis=1)
+    return kept_indices, normalize_weights(kept_weights)
+
+
+def normalize_weights(weights: np.ndarray) -> np.ndarray:
+    """Rows scaled to sum 1; an all-zero row becomes (1, 0, ...)."""
+    weights = np.asarray(weights, dtype=np.float64)
+    total = weights.sum(axis=1, keepdims=True)
+    result = weights / np.where(total > 0, total, 1.0)
+    zero = total[:, 0] <= 0
+    if zero.any():
+        result[zero] = 0.0
+        result[zero, 0] = 1.0
+    return result
+
+
+def blend_matrices(indices: np.ndarray, weights: np.ndarray, bone_matrices: np.ndarray) -> np.ndarray:
+    """(..., V, 3, 4) per-vertex Σ_k w_k M[i_k] for bone_matrices (..., B, 3|4, 4)."""
+    bone_matrices = bone_matrices[..., :3, :]
+    blended = np.zeros(bone_matrices.shape[:-3] + (len(indices), 3, 4))
+    for k in range(indices.shape[1]):  # K is small; each step is vectorized over V
+        blended += weights[:, k, None, None] * bone_matrices[..., indices[:, k], :, :]
+    return blended
+
+
+def linear_blend(vertices, normals, indices, weights, bone_matrices):
+    """Linear blend skinning of vertices (V, 3) and normals (V, 3) or None with
+    bone_matrices (..., B, 4, 4). Returns positions (..., V, 3), normals or None."""
+    blended = blend_matrices(indices, weights, bone_matrices)
+    linear = blended[..., :3]
+    positions = np.einsum("...vij,vj->...vi", linear, vertices) + blended[..., 3]
+    skinned_normals = None
+    if normals is not None:
+        skinned_normals = np.einsum("...vij,vj->...vi", linear, normals)
+        length = np.linalg.norm(skinned_normals, axis=-1, keepdims=True)
+        skinned_normals /= np.where(length > 0, length, 1.0)
+    return positions, skinned_normals
+
+
+def deform(mesh: Mesh, skin: Skin, pose: Pose, method: str = "lbs",
+           max_influences: int | None = None, with_normals: bool = True):
+    """Skin ``mesh`` with ``skin`` in ``pose`` by ``method`` (lbs, dqs or cor)."""
+    indices, weights = limit_influences(skin.indices, skin.weights, max_influences)
+    normals = mesh.normals if with_normals else None
+    if method == "lbs":
+        return linear_blend(mesh.vertices, normals, indices, weights,
+                            skinning_matrices(pose, skin))
+    if method == "dqs":
+        from .dqs import dual_quaternion_blend
+
+        return dual_quaternion_blend(mesh.vertices, normals, indices, weights,
+                                     skinning_matrices(pose, skin))
+    if method == "cor":
+        from .cor import center_of_rotation_blend
+
+        return center_of_rotation_blend(mesh, skin, indices, weights,
+                                        skinning_matrices(pose, skin))
+    raise SkincliError(f"unknown skinning method {method!r}; choose from {', '.join(METHODS)}")
