@@ -51,8 +51,9 @@ class Findings:
     file: str | None = None
     items: list[Finding] = field(default_factory=list)
 
-    def warn(self, code: str, message: str, place: str | None = None) -> None:
-        self.items.append(Finding(code, "warning", message, self.file,
+    def warn(self, code: str, message: str, place: str | None = None,
+             file: str | None = None) -> None:
+        self.items.append(Finding(code, "warning", message, str(file or self.file or "") or None,
                                   None if place is None else str(place)))
 
     def error(self, code: str, message: str, place: str | None = None) -> SkincliError:

@@ -51,6 +51,14 @@ def normalize(q: np.ndarray) -> np.ndarray:
     return q / np.linalg.norm(q, axis=-1, keepdims=True)
 
 
+def renormalize(q: np.ndarray, tolerance: float = 1e-12) -> np.ndarray:
+    """Normalize only quaternions whose norm is off 1 by more than ``tolerance``, so
+    unit quaternions read from a file keep their exact bits."""
+    q = np.asarray(q, dtype=float)
+    norm = np.linalg.norm(q, axis=-1, keepdims=True)
+    return np.where(np.abs(norm - 1.0) > tolerance, q / norm, q)
+
+
 def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """q ⊗ v ⊗ q*, for unit q, without building the pure quaternion of v.
 
@@ -144,9 +152,13 @@ def slerp(a: np.ndarray, b: np.ndarray, u: np.ndarray) -> np.ndarray:
 
 
 def angle_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Rotation angle (radians, 0..pi) that takes a to b."""
-    dot = np.abs(np.sum(normalize(a) * normalize(b), axis=-1))
-    return 2.0 * np.arccos(np.clip(dot, 0.0, 1.0))
+    """Rotation angle (radians, 0..pi) that takes a to b.
+
+    atan2 of the relative rotation's vector and scalar parts stays accurate for tiny
+    angles, where arccos of a dot product near 1 rounds to 0.
+    """
+    relative = multiply(conjugate(normalize(a)), normalize(b))
+    return 2.0 * np.arctan2(np.linalg.norm(relative[..., :3], axis=-1), np.abs(relative[..., 3]))
 
 
 def from_euler(angles: np.ndarray, order: str) -> np.ndarray:

@@ -65,12 +65,11 @@ def read_skeleton(path, findings: Findings | None = None):
     remap[order] = np.arange(len(order))
     parents = np.array([-1 if parents[j] < 0 else remap[parents[j]] for j in order], np.int32)
     rows = [values[j] for j in order]
-    inverse_bind = _inverse_bind_matrices(rows, [names[i] for i in range(len(names))],
-                                          [where[j] for j in order], lines)
+    inverse_bind = _inverse_bind_matrices(rows, names, [where[j] for j in order], lines, findings)
     return skeleton_from_inverse_bind(names, parents, inverse_bind), inverse_bind
 
 
-def _inverse_bind_matrices(rows, names, where, lines: "Lines") -> np.ndarray:
+def _inverse_bind_matrices(rows, names, where, lines: "Lines", findings) -> np.ndarray:
     translations = np.array([r[:3] for r in rows]).reshape(-1, 3)
     rotations = np.array([r[3:7] for r in rows]).reshape(-1, 4)
     norms = np.linalg.norm(rotations, axis=1)
@@ -82,7 +81,16 @@ def _inverse_bind_matrices(rows, names, where, lines: "Lines") -> np.ndarray:
         for j in np.flatnonzero(np.any(np.abs(scales) < 1e-12, axis=1)):
             raise lines.error(where[j], f"joint {names[j]!r}: zero scale makes the inverse "
                               "bind matrix singular", "SKIN_IBM_SINGULAR")
-    return local_matrices(translations, quat.normalize(rotations), scales)
+    return local_matrices(translations, _unit_rotations(rotations, lines, findings, "inverse bind pose"), scales)
+
+
+def _unit_rotations(rotations, lines: "Lines", findings: Findings | None, what: str):
+    """Rotations renormalized; a norm far from 1 is reported, as it hints at a typo."""
+    off = np.abs(np.linalg.norm(rotations, axis=-1) - 1.0) > 1e-3
+    if off.any() and findings is not None:
+        findings.warn("QUATERNION_NON_UNIT", f"{what}: {int(off.sum())} quaternions are not "
+                      "unit length; normalized", file=lines.path)
+    return quat.renormalize(rotations)
 
 
 def skeleton_from_inverse_bind(names, parents, inverse_bind) -> Skeleton:
@@ -138,13 +146,13 @@ def read_animations(path, skeleton: Skeleton, findings: Findings | None = None) 
     lines = Lines.open(path, ANIMATION_VERSION)
     clips = []
     while not lines.at_end():
-        clips.append(_read_clip(lines, skeleton))
+        clips.append(_read_clip(lines, skeleton, findings))
     if not clips:
         raise lines.error(None, "no clip in file", "ANIMATION_EMPTY")
     return clips
 
 
-def _read_clip(lines: "Lines", skeleton: Skeleton) -> Clip:
+def _read_clip(lines: "Lines", skeleton: Skeleton, findings: Findings | None) -> Clip:
     name = lines.header_word("clip")
     fps = lines.header_float("fps")
     if not fps > 0:
@@ -172,7 +180,7 @@ def _read_clip(lines: "Lines", skeleton: Skeleton) -> Clip:
             values[f, j] = lines.floats(line_no, fields[1:])
             if np.linalg.norm(values[f, j, 3:]) < 1e-12:
                 raise lines.error(line_no, f"joint {joint!r}: zero quaternion", "QUATERNION_ZERO")
-    rotations = quat.normalize(values[..., 3:])
+    rotations = _unit_rotations(values[..., 3:], lines, findings, f"clip {name!r}")
     interpolation = np.full((J, 3), INTERPOLATION_NAMES[mode], np.uint8)
     return Clip(name, np.arange(frames) / fps, values[..., :3].copy(), rotations, None, fps,
                 interpolation)
@@ -233,7 +241,7 @@ def check_weights(indices, weights, path, findings: Findings | None, place):
         v = int(np.flatnonzero(off)[0])
         findings.warn("ACCESSOR_WEIGHTS_NON_NORMALIZED",
                       f"{int(off.sum())} vertices' weights do not sum to 1 (first: sum "
-                      f"{total[v]:.6g}); renormalized", place(v))
+                      f"{total[v]:.6g}); renormalized", place(v), file=path)
     return indices, weights / total[:, None]
 
 
@@ -275,7 +283,7 @@ def load_rig(folder=None, *, mesh=None, skeleton=None, animations=(), weights=No
     skeleton_path = skeleton or files.get("skeleton")
     if skeleton_path is None:
         raise SkincliError("a skeleton file (.skel) is needed", folder, code="RIG_INCOMPLETE")
-    findings = Findings(str(skeleton_path))
+    findings = Findings()
     skel, inverse_bind = read_skeleton(skeleton_path, findings)
     clips = []
     for anim_path in (list(animations) or files["animations"]):

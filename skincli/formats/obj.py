@@ -74,7 +74,8 @@ def _normals(vertices, faces, normals, face_normals):
             n = np.array(normals, dtype=np.float64)[per_vertex]
             length = np.linalg.norm(n, axis=1, keepdims=True)
             if np.all(length > 0):
-                return n / length
+                # Unit normals keep their exact bits, so a written mesh reads back equal.
+                return np.where(np.abs(length - 1.0) > 1e-12, n / length, n)
     return vertex_normals(vertices, faces.astype(np.int32))
 
 

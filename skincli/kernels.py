@@ -1,0 +1,195 @@
+"""Compiled linear blend skinning: one parallel pass over the vertices computes the
+positions and the normals of every frame.
+
+    p'_v = Σ_k w_vk M_{i_vk} p_v        n'_v = normalize(Σ_k w_vk L_{i_vk} n_v)
+
+with M (3, 4) a bone's skinning matrix ``T B^-1`` and L its linear (3, 3) part, the
+formula of ``skin.linear_blend``. Each vertex accumulates its 12 blended matrix entries
+in registers, so no (V, K, 3, 4) or (V, 3, 4) temporary exists; results go into output
+arrays the caller may provide and reuse.
+
+numba is an optional extra (``pip install skincli[fast]``). It is imported on the first
+call of ``linear_blend``, never at import time, so the command line starts fast; the
+compiled code is cached on disk (``cache=True``, in ``skincli/__pycache__`` or, for a
+read-only install, numba's user cache), so later processes load it in well under a
+second instead of compiling again. ``SKINCLI_NO_NUMBA=1`` forces the numpy path.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+_VERTEX_DTYPES = (np.float32, np.float64)
+_INDEX_DTYPES = (np.uint8, np.uint16, np.int32)
+_WEIGHT_DTYPES = (np.float32, np.float64)
+
+_compiled = None  # the numba dispatcher once built; False when numba is unavailable
+
+
+def _lbs_kernel(vertices, normals, indices, weights, bones, out_positions, out_normals, one):
+    """The numba body (compiled by ``_kernel``). vertices (V, 3), normals (V, 3) or
+    (0, 3) for none, indices (V, K), weights (V, K), bones (F, B, 3, 4) in the vertex
+    dtype; writes out_positions (F, V, 3) and out_normals (F, V, 3) (or (F, 0, 3)).
+    one: 1 as a scalar of the vertex dtype, so that literals do not promote float32
+    arithmetic to float64 (numba follows numpy's scalar promotion rules).
+    Returns the number of influences whose bone index is out of range (those are
+    skipped, never read)."""
+    vertex_count, influence_count = indices.shape
+    frame_count, bone_count = bones.shape[0], bones.shape[1]
+    with_normals = normals.shape[0] == vertex_count
+    bad = 0
+    for v in _prange(vertex_count):
+        px, py, pz = vertices[v, 0], vertices[v, 1], vertices[v, 2]
+        for f in range(frame_count):
+            zero = one - one
+            m00 = m01 = m02 = m03 = m10 = m11 = m12 = m13 = m20 = m21 = m22 = m23 = zero
+            for k in range(influence_count):
+                w = weights[v, k]
+                if w == 0:  # padding slots: skip the 12 multiply-adds and the load
+                    continue
+                b = indices[v, k]
+                if b >= bone_count or b < 0:
+                    if f == 0:
+                        bad += 1
+                    continue
+                m = bones[f, b]
+                m00 += w * m[0, 0]
+                m01 += w * m[0, 1]
+                m02 += w * m[0, 2]
+                m03 += w * m[0, 3]
+                m10 += w * m[1, 0]
+                m11 += w * m[1, 1]
+                m12 += w * m[1, 2]
+                m13 += w * m[1, 3]
+                m20 += w * m[2, 0]
+                m21 += w * m[2, 1]
+                m22 += w * m[2, 2]
+                m23 += w * m[2, 3]
+            out_positions[f, v, 0] = m00 * px + m01 * py + m02 * pz + m03
+            out_positions[f, v, 1] = m10 * px + m11 * py + m12 * pz + m13
+            out_positions[f, v, 2] = m20 * px + m21 * py + m22 * pz + m23
+            if with_normals:
+                nx, ny, nz = normals[v, 0], normals[v, 1], normals[v, 2]
+                sx = m00 * nx + m01 * ny + m02 * nz
+                sy = m10 * nx + m11 * ny + m12 * nz
+                sz = m20 * nx + m21 * ny + m22 * nz
+                length = np.sqrt(sx * sx + sy * sy + sz * sz)
+                scale = one / length if length > 0 else one
+                out_normals[f, v, 0] = sx * scale
+                out_normals[f, v, 1] = sy * scale
+                out_normals[f, v, 2] = sz * scale
+    return bad
+
+
+def _prange(n):
+    """range() when the body runs as plain Python; numba's prange replaces it when the
+    kernel is compiled (``_kernel`` swaps the global before compiling)."""
+    return range(n)
+
+
+def numba_disabled() -> bool:
+    """True when SKINCLI_NO_NUMBA is set to anything but "", "0" or "false"."""
+    return os.environ.get("SKINCLI_NO_NUMBA", "").strip().lower() not in ("", "0", "false")
+
+
+def _kernel():
+    """The compiled kernel, or None without numba (or with SKINCLI_NO_NUMBA set).
+    Imports numba on the first call only."""
+    global _compiled, _prange
+    if numba_disabled():
+        return None
+    if _compiled is None:
+        try:
+            import numba
+        except ImportError:
+            _compiled = False
+        else:
+            _prange = numba.prange
+            _compiled = numba.njit(parallel=True, fastmath=False, cache=True,
+                                   nogil=True)(_lbs_kernel)
+    return _compiled or None
+
+
+def available() -> bool:
+    """Whether the compiled kernel can run (numba installed and not disabled)."""
+    return _kernel() is not None
+
+
+def index_dtype(bone_count: int) -> np.dtype:
+    """The smallest index dtype the kernel takes for ``bone_count`` bones."""
+    if bone_count <= 256:
+        return np.dtype(np.uint8)
+    if bone_count <= 65536:
+        return np.dtype(np.uint16)
+    return np.dtype(np.int32)
+
+
+def compact_influences(indices: np.ndarray, weights: np.ndarray, bone_count: int,
+                       weight_dtype=np.float32):
+    """indices (V, K) and weights (V, K) in compact dtypes (uint8 up to 256 bones,
+    uint16 up to 65536) for repeated skinning: convert once per skin, not per frame.
+    Indices must already be within 0..bone_count-1."""
+    return (np.ascontiguousarray(indices, dtype=index_dtype(bone_count)),
+            np.ascontiguousarray(weights, dtype=weight_dtype))
+
+
+def _as_kernel_array(array, dtypes, fallback):
+    """C-contiguous with one of ``dtypes`` (else ``fallback``), so the number of
+    compiled specializations stays small."""
+    array = np.asarray(array)
+    dtype = array.dtype if array.dtype in dtypes else np.dtype(fallback)
+    return np.ascontiguousarray(array, dtype=dtype)
+
+
+def _output(out, shape, dtype, name):
+    if out is None:
+        return np.empty(shape, dtype)
+    if out.shape != shape or out.dtype != dtype or not out.flags.c_contiguous:
+        raise ValueError(f"{name} must be a C-contiguous {np.dtype(dtype).name} array "
+                         f"of shape {shape}, got {out.dtype.name} {out.shape}")
+    return out
+
+
+def linear_blend(vertices, normals, indices, weights, bone_matrices,
+                 out_positions=None, out_normals=None):
+    """Linear blend skinning with the compiled kernel.
+
+    vertices (V, 3) float32|float64 (the output dtype; other dtypes become float64),
+    normals (V, 3) or None, indices (V, K) uint8|uint16|int32 (other integer dtypes
+    become int32), weights (V, K) float32|float64, bone_matrices (..., B, 3|4, 4).
+    out_positions / out_normals: optional C-contiguous (..., V, 3) arrays of the output
+    dtype to write into (reuse them across frames to avoid allocating).
+    Returns positions (..., V, 3) and normals (..., V, 3) or None.
+    Raises RuntimeError without numba, IndexError for bone indices out of range.
+    """
+    kernel = _kernel()
+    if kernel is None:
+        raise RuntimeError("the compiled skinning kernel needs numba "
+                           "(pip install 'skincli[fast]') and SKINCLI_NO_NUMBA unset")
+    vertices = _as_kernel_array(vertices, _VERTEX_DTYPES, np.float64)
+    dtype = vertices.dtype
+    indices = _as_kernel_array(indices, _INDEX_DTYPES, np.int32)
+    weights = _as_kernel_array(weights, _WEIGHT_DTYPES, np.float64)
+    bone_matrices = np.asarray(bone_matrices)
+    leading, bone_count = bone_matrices.shape[:-3], bone_matrices.shape[-3]
+    bones = np.ascontiguousarray(bone_matrices[..., :3, :], dtype=dtype)
+    bones = bones.reshape((-1, bone_count, 3, 4))
+    if bone_count == 0:
+        raise IndexError("skinning needs at least one bone")
+    with_normals = normals is not None
+    normals = (np.ascontiguousarray(normals, dtype=dtype) if with_normals
+               else np.empty((0, 3), dtype))
+    vertex_count = len(vertices)
+    shape = leading + (vertex_count, 3)
+    positions = _output(out_positions, shape, dtype, "out_positions")
+    skinned_normals = (_output(out_normals, shape, dtype, "out_normals") if with_normals
+                       else np.empty(leading + (0, 3), dtype))
+    frames = len(bones)
+    bad = kernel(vertices, normals, indices, weights, bones,
+                 positions.reshape((frames, vertex_count, 3)),
+                 skinned_normals.reshape((frames, -1, 3)), dtype.type(1))
+    if bad:
+        raise IndexError(f"{bad} weighted influences name a bone outside 0..{bone_count - 1}")
+    return positions, (skinned_normals if with_normals else None)

@@ -1,0 +1,32 @@
+"""Independent reference computations for tests: plain 4x4 matrices, no skincli math."""
+
+import numpy as np
+
+
+def quat_to_matrix_reference(q):
+    """Rotation matrix of a unit quaternion (x, y, z, w) via the axis-angle (Rodrigues)
+    form, written independently of skincli.quat."""
+    q = np.asarray(q, float) / np.linalg.norm(q)
+    angle = 2 * np.arctan2(np.linalg.norm(q[:3]), q[3])
+    if angle < 1e-12:
+        return np.eye(3)
+    axis = q[:3] / np.linalg.norm(q[:3])
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
+
+
+def trs_matrix(t, q, s=(1.0, 1.0, 1.0)):
+    m = np.eye(4)
+    m[:3, :3] = quat_to_matrix_reference(q) @ np.diag(s)
+    m[:3, 3] = t
+    return m
+
+
+def random_parents(rng, joints):
+    """A random tree with parents before children (joint 0 the root)."""
+    return np.array([-1] + [int(rng.integers(0, j)) for j in range(1, joints)])
+
+
+def random_unit_quaternions(rng, shape):
+    q = rng.normal(size=tuple(shape) + (4,))
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
