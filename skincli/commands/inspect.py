@@ -1,0 +1,110 @@
+"""``skincli inspect [skeleton|animation|mesh|weights] [RIG]``: what a rig holds."""
+
+from __future__ import annotations
+
+import json
+
+import click
+
+from .common import load_rig, rig_options
+
+SUBJECTS = ("skeleton", "animation", "mesh", "weights")
+
+
+@click.command("inspect")
+@click.argument("subject", required=False, metavar="[skeleton|animation|mesh|weights]")
+@rig_options
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of text.")
+@click.option("--check", is_flag=True, help="List every finding about the input (with --json as JSON).")
+@click.pass_context
+def inspect_command(ctx, subject, rig, mesh, skeleton, animation_files, weights, as_json, check):
+    """Show a rig's skeleton tree, clips, mesh and weight statistics (all by default).
+
+    RIG defaults to the bundled cat.
+    """
+    from .. import diagnose
+
+    if subject is not None and subject not in SUBJECTS:
+        if rig is not None:
+            raise click.BadParameter(f"{subject!r}: choose from {', '.join(SUBJECTS)}",
+                                     param_hint="SUBJECT")
+        subject, rig = None, subject  # `skincli inspect path/to/rig`
+    loaded = load_rig(ctx, rig, mesh, skeleton, animation_files, weights)
+    if check:
+        return _print_findings(loaded, as_json)
+    subjects = [subject] if subject else list(SUBJECTS)
+    reports = {name: diagnose.REPORTS[name](loaded) for name in subjects}
+    if as_json:
+        body = reports[subject] if subject else {"rig": loaded.name, "source": loaded.source, **reports}
+        click.echo(json.dumps(body, indent=2))
+        return
+    click.echo(f"rig {loaded.name}  ({loaded.source})")
+    for name in subjects:
+        click.echo("")
+        for line in TEXT[name](reports[name]):
+            click.echo(line)
+
+
+def _print_findings(rig, as_json):
+    findings = [f.as_dict() for f in rig.findings]
+    if as_json:
+        click.echo(json.dumps({"source": rig.source, "findings": findings}, indent=2))
+    elif not findings:
+        click.echo(f"{rig.source}: no problems found")
+    else:
+        for f in rig.findings:
+            click.echo(f"{f.severity}: {f.line()} [{f.code}]")
+
+
+def _skeleton_text(report):
+    yield f"skeleton: {report['joint_count']} joints, {report['roots']} root(s), depth {report['depth']}"
+    names = [joint["name"] for joint in report["joints"]]
+    width = max([len("  " * j["depth"] + j["name"]) for j in report["joints"]] + [4]) + 2
+    parent_width = max([len(n) for n in names] + [6]) + 2
+    yield f"  index  {'name':<{width}}{'parent':<{parent_width}}bind position (x, y, z)"
+    for joint in report["joints"]:
+        label = "  " * joint["depth"] + joint["name"]
+        parent = names[joint["parent"]] if joint["parent"] >= 0 else "-"
+        x, y, z = joint["position"]
+        yield (f"  {joint['index']:>5}  {label:<{width}}{parent:<{parent_width}}"
+               f"{x:>9.4f} {y:>9.4f} {z:>9.4f}")
+
+
+def _animation_text(report):
+    yield f"animations: {report['clip_count']}"
+    for clip in report["clips"]:
+        moving = clip["animated_joints"]
+        shown = ", ".join(moving[:6]) + (f", ... ({len(moving)} in all)" if len(moving) > 6 else "")
+        yield (f"  [{clip['index']}] {clip['name']}: {clip['frames']} keys at {clip['fps']:g} fps, "
+               f"{clip['duration']:.3f} s from t = {clip['start']:g}, {'/'.join(clip['interpolation'])}")
+        yield f"      moving joints: {shown or 'none'}"
+
+
+def _mesh_text(report):
+    if not report["present"]:
+        yield "mesh: none (skeleton only)"
+        return
+    box = report["bounding_box"]
+    yield f"mesh: {report['vertices']} vertices, {report['triangles']} triangles, {report['materials']} material(s)"
+    yield f"  bounding box: min {box['min']}  max {box['max']}  size {box['size']}"
+    yield (f"  watertight: {'yes' if report['watertight'] else 'no'}, components: {report['components']}, "
+           f"winding consistent: {'yes' if report['winding_consistent'] else 'no'}")
+
+
+def _weights_text(report):
+    if not report["present"]:
+        yield "weights: none"
+        return
+    histogram = ", ".join(f"{k}: {n}" for k, n in report["influences_histogram"].items())
+    yield f"weights: {report['vertices']} vertices, {report['slots']} slots per vertex, {report['bones']} bones"
+    yield f"  influences per vertex (count: vertices): {histogram}"
+    yield f"  worst deviation of a sum from 1: {report['worst_sum_deviation']:.2e}"
+    for finding in report["renormalized_on_load"]:
+        yield f"  renormalized on load: {finding['message']}"
+    unused = report["joints_without_weight"]
+    yield f"  joints with no weight: {', '.join(unused) if unused else 'none'}"
+    yield "  vertices per joint: " + ", ".join(f"{k} {v}" for k, v in report["vertices_per_joint"].items())
+
+
+TEXT = {"skeleton": _skeleton_text, "animation": _animation_text, "mesh": _mesh_text,
+        "weights": _weights_text}
