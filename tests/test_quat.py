@@ -60,7 +60,8 @@ def test_slerp_endpoints_unit_norm_constant_speed(seed):
 
 def test_slerp_takes_the_short_way():
     a = quat.from_axis_angle(np.array([0, 0, 1.0]), np.array(0.0))
-    b = -quat.from_axis_angle(np.array([0, 0, 1.0]), np.array(np.radians(30)))  # same rotation, far hemisphere
+    # The same rotation as +30 degrees, written in the far hemisphere.
+    b = -quat.from_axis_angle(np.array([0, 0, 1.0]), np.array(np.radians(30)))
     mid = quat.slerp(a, b, 0.5)
     assert np.degrees(quat.angle_between(a, mid)) == pytest.approx(15, abs=1e-9)
 

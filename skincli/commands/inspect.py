@@ -85,7 +85,8 @@ def _mesh_text(report):
         yield "mesh: none (skeleton only)"
         return
     box = report["bounding_box"]
-    yield f"mesh: {report['vertices']} vertices, {report['triangles']} triangles, {report['materials']} material(s)"
+    yield (f"mesh: {report['vertices']} vertices, {report['triangles']} triangles, "
+           f"{report['materials']} material(s)")
     yield f"  bounding box: min {box['min']}  max {box['max']}  size {box['size']}"
     yield (f"  watertight: {'yes' if report['watertight'] else 'no'}, components: {report['components']}, "
            f"winding consistent: {'yes' if report['winding_consistent'] else 'no'}")
@@ -96,7 +97,8 @@ def _weights_text(report):
         yield "weights: none"
         return
     histogram = ", ".join(f"{k}: {n}" for k, n in report["influences_histogram"].items())
-    yield f"weights: {report['vertices']} vertices, {report['slots']} slots per vertex, {report['bones']} bones"
+    yield (f"weights: {report['vertices']} vertices, {report['slots']} slots per vertex, "
+           f"{report['bones']} bones")
     yield f"  influences per vertex (count: vertices): {histogram}"
     yield f"  worst deviation of a sum from 1: {report['worst_sum_deviation']:.2e}"
     for finding in report["renormalized_on_load"]:

@@ -15,7 +15,7 @@ import numpy as np
 from .. import quat
 from ..errors import Findings, SkincliError
 from ..pose import local_matrices
-from ..rig import INTERPOLATION_NAMES, Clip, Mesh, Rig, Skeleton, Skin
+from ..rig import INTERPOLATION_NAMES, Clip, Rig, Skeleton, Skin
 from .obj import read_obj, write_obj
 from .text import Lines, atomic_write_text, format_numbers
 
@@ -81,7 +81,8 @@ def _inverse_bind_matrices(rows, names, where, lines: "Lines", findings) -> np.n
         for j in np.flatnonzero(np.any(np.abs(scales) < 1e-12, axis=1)):
             raise lines.error(where[j], f"joint {names[j]!r}: zero scale makes the inverse "
                               "bind matrix singular", "SKIN_IBM_SINGULAR")
-    return local_matrices(translations, _unit_rotations(rotations, lines, findings, "inverse bind pose"), scales)
+    rotations = _unit_rotations(rotations, lines, findings, "inverse bind pose")
+    return local_matrices(translations, rotations, scales)
 
 
 def _unit_rotations(rotations, lines: "Lines", findings: Findings | None, what: str):
