@@ -1,0 +1,91 @@
+"""``skincli export [RIG] (--times T1,T2,... | --frames SPEC) -o OUT``: skinned vertex
+positions (joint positions for a skeleton-only rig) as .npz, per-frame .obj/.ply, or the
+whole rig as .glb."""
+
+from __future__ import annotations
+
+import math
+
+import click
+
+from .common import clip_options, is_quiet, load_rig, requested_times, rig_options, skinning_options
+
+# Fewer frames than this finish too fast for a progress line to be worth printing.
+PROGRESS_FROM_FRAMES = 20
+
+
+@click.command("export")
+@rig_options
+@clip_options
+@click.option("--times", "times_text", metavar="T1,T2,...",
+              help="Clip times in seconds, on the clip's own time axis (instead of --frames).")
+@skinning_options
+@click.option("-o", "--output", required=True, metavar="OUT",
+              help="Output file; its extension picks the format. Per-frame .obj/.ply take a "
+              "pattern such as out/%04d.obj.")
+@click.pass_context
+def export_command(ctx, rig, mesh, skeleton, animation_files, weights, animation, frames, fps,
+                   speed, interp, loop, times_text, skinning, max_influences, output):
+    """Export deformed vertex positions at chosen times.
+
+    \b
+    OUT's extension picks what is written:
+      .npz  every frame in one file: times (T,), positions (T, V, 3) world space,
+            faces (F, 3), joints (T, J, 3), joint_names, joint_parents
+      .obj  one file per frame, named by a pattern such as out/%04d.obj (from 0)
+      .ply  the same as binary PLY with normals
+      .glb  the whole rig (mesh, skeleton, skin, every clip) as glTF 2.0; the time,
+            clip and skinning options are ignored
+
+    A rig without a mesh (BVH) exports its joint positions as the vertices, in
+    declaration order, with no faces. Times outside the clip hold its first or last
+    key unless --loop is given. Folders in OUT are created.
+    """
+    from .. import export
+    from ..progress import Progress, note
+
+    quiet = is_quiet(ctx)
+    kind = export.output_format(output)
+    if times_text is not None and frames is not None:
+        raise click.UsageError("give --times or --frames, not both")
+    explicit = _parse_times(times_text) if times_text is not None else None
+    export.check_writable(export.output_paths(output, 1))  # before loading anything
+    loaded = load_rig(ctx, rig, mesh, skeleton, animation_files, weights)
+    if kind == ".glb":
+        paths = export.output_paths(output, 1)
+        export.make_folders(paths)
+        export.write_glb_file(loaded, paths[0])
+        note(f"wrote {paths[0]}", quiet)
+        return
+    if explicit is not None:
+        loaded.clip(animation)  # an unknown clip is reported before anything is written
+        times = explicit
+    else:
+        _, times = requested_times(loaded, animation, frames, fps, speed, loop)
+    paths = export.output_paths(output, len(times))
+    export.check_writable(paths)
+    export.make_folders(paths)
+    progress = Progress(len(times), "frames", quiet or len(times) < PROGRESS_FROM_FRAMES)
+    options = dict(animation=animation, method=skinning, max_influences=max_influences,
+                   interpolation=interp, loop=loop, advance=progress.advance)
+    if kind == ".npz":
+        export.write_npz(paths[0], export.export_arrays(loaded, times, **options))
+    else:
+        export.write_frame_files(loaded, times, paths, **options)
+    progress.close()
+    shown = str(paths[0]) if len(paths) == 1 else f"{len(paths)} files, {paths[0]} .. {paths[-1]}"
+    note(f"wrote {shown}", quiet)
+
+
+def _parse_times(text: str):
+    import numpy as np
+
+    try:
+        times = [float(part) for part in text.split(",") if part.strip()]
+    except ValueError:
+        raise click.BadParameter(f"{text!r}: expected seconds such as 0,0.5,1.25",
+                                 param_hint="--times") from None
+    if not times or not all(math.isfinite(t) for t in times):
+        raise click.BadParameter(f"{text!r}: expected finite seconds such as 0,0.5,1.25",
+                                 param_hint="--times")
+    return np.array(times)
