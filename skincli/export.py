@@ -8,7 +8,8 @@ its global joint positions as the vertices, in skeleton order, with no faces; it
 Writers, chosen by the output's extension, all write through a temporary file renamed
 into place, so nothing half-written ever has the final name:
 
-- ``.npz``: every frame in one file (see :func:`export_arrays` for the fields);
+- ``.npz``: every frame in one file (see :func:`export_arrays` for the fields),
+  streamed chunk by chunk;
 - ``.obj`` / ``.ply``: one file per frame, named by a printf-style pattern
   (``out/%04d.obj``, counted from 0); PLY is binary little-endian;
 - ``.glb``: the whole rig, delegated to ``skincli.formats.gltf_write.write_glb``.
@@ -16,10 +17,12 @@ into place, so nothing half-written ever has the final name:
 
 from __future__ import annotations
 
-import io
 import os
 import re
+import tempfile
+import zipfile
 from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -84,29 +87,25 @@ def deformed_chunks(rig: Rig, times: np.ndarray, animation=0, method: str = "lbs
 
 def export_arrays(rig: Rig, times, animation=0, method: str = "lbs",
                   max_influences: int | None = None, interpolation: str | None = None,
-                  loop: bool = False, advance: Callable[[int], None] | None = None) -> dict:
-    """The fields of an ``.npz`` export: times (T,), positions (T, V, 3) float64 world
-    space, faces (F, 3) int32, joints (T, J, 3) global joint positions, joint_names (J,)
-    str, joint_parents (J,) int32, animation_name and method (0-d str). ``advance(n)``
-    is called after each chunk of n frames."""
+                  loop: bool = False) -> dict:
+    """The fields of an ``.npz`` export, in memory: times (T,), positions (T, V, 3)
+    float64 world space, faces (F, 3) int32, joints (T, J, 3) global joint positions,
+    joint_names (J,) str, joint_parents (J,) int32, animation_name and method (0-d str)."""
     times = np.atleast_1d(np.asarray(times, dtype=np.float64))
-    clip = rig.clip(animation)
-    positions = np.empty((len(times), vertex_count(rig), 3))
-    joints = np.empty((len(times), rig.skeleton.joint_count, 3))
-    for start, chunk, _, chunk_joints in deformed_chunks(rig, times, animation, method,
-                                                        max_influences, interpolation, loop):
-        positions[start:start + len(chunk)] = chunk
-        joints[start:start + len(chunk)] = chunk_joints
-        if advance:
-            advance(len(chunk))
+    chunks = list(deformed_chunks(rig, times, animation, method, max_influences,
+                                  interpolation, loop))
+    return {**_npz_header(rig, times, animation, method),
+            "positions": np.concatenate([c[1] for c in chunks]),
+            "joints": np.concatenate([c[3] for c in chunks])}
+
+
+def _npz_header(rig: Rig, times: np.ndarray, animation, method: str) -> dict:
     return {
         "times": times,
-        "positions": positions,
         "faces": faces(rig),
-        "joints": joints,
         "joint_names": np.array(rig.skeleton.names, dtype=str),
         "joint_parents": rig.skeleton.parents.astype(np.int32),
-        "animation_name": np.array(clip.name),
+        "animation_name": np.array(rig.clip(animation).name),
         "method": np.array(method if rig.mesh is not None else "joints"),
     }
 
@@ -179,10 +178,53 @@ def make_folders(paths: list[Path]) -> None:
 # ---------------------------------------------------------------- writers
 
 
-def write_npz(path, arrays: dict) -> None:
-    buffer = io.BytesIO()
-    np.savez(buffer, **arrays)
-    atomic_write_bytes(path, buffer.getvalue())
+def write_npz(path, rig: Rig, times, animation=0, method: str = "lbs",
+              max_influences: int | None = None, interpolation: str | None = None,
+              loop: bool = False, advance: Callable[[int], None] | None = None) -> None:
+    """The arrays of :func:`export_arrays` as an ``.npz`` that ``np.load`` reads, with
+    positions streamed into the archive chunk by chunk, so memory stays at one chunk
+    whatever the number of frames. ``advance(n)`` is called after each chunk."""
+    times = np.atleast_1d(np.asarray(times, dtype=np.float64))
+    header = _npz_header(rig, times, animation, method)
+    joints = np.empty((len(times), rig.skeleton.joint_count, 3))
+    with atomic_stream(path) as stream, zipfile.ZipFile(stream, "w", allowZip64=True) as archive:
+        for name, array in header.items():
+            _write_npy(archive, name, array)
+        shape = (len(times), vertex_count(rig), 3)
+        with archive.open("positions.npy", "w", force_zip64=True) as entry:
+            np.lib.format.write_array_header_1_0(entry, {"descr": "<f8", "fortran_order": False,
+                                                         "shape": shape})
+            for start, positions, _, chunk_joints in deformed_chunks(
+                    rig, times, animation, method, max_influences, interpolation, loop):
+                entry.write(np.ascontiguousarray(positions, dtype="<f8").tobytes())
+                joints[start:start + len(positions)] = chunk_joints
+                if advance:
+                    advance(len(positions))
+        _write_npy(archive, "joints", joints)
+
+
+def _write_npy(archive: zipfile.ZipFile, name: str, array: np.ndarray) -> None:
+    with archive.open(f"{name}.npy", "w", force_zip64=True) as entry:
+        np.lib.format.write_array(entry, np.asarray(array), allow_pickle=False)
+
+
+@contextmanager
+def atomic_stream(path):
+    """A binary stream into a temporary file beside ``path``, renamed to ``path`` when
+    the block ends and removed if it raises (or on Ctrl-C): as atomic_write_bytes, for
+    outputs too large to build in memory first."""
+    path = Path(path)
+    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
+    try:
+        with os.fdopen(handle, "wb") as stream:
+            yield stream
+        mask = os.umask(0)
+        os.umask(mask)
+        os.chmod(temporary, 0o666 & ~mask)  # mkstemp makes 0600; match a plain open()
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
 
 
 def obj_bytes(positions: np.ndarray, normals: np.ndarray | None, triangles: np.ndarray,

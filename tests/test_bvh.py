@@ -4,6 +4,8 @@ indentation, and one-line errors naming the line."""
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 import skincli
 from skincli.cli import main
@@ -271,3 +273,56 @@ def test_cli_prints_one_line_and_writes_nothing(tmp_path, capsys):
                    "unknown channel 'Qrotation': expected X/Y/Z followed by 'position' or "
                    "'rotation'"]
     assert not out.exists() and list(tmp_path.iterdir()) == [bad]
+
+
+def test_several_roots_and_braces_on_the_declaration_line(tmp_path):
+    text = ("HIERARCHY\nROOT a {\n OFFSET 1 0 0\n CHANNELS 1 Zrotation\n}\n"
+            "ROOT b\n{\n OFFSET 0 1 0\n CHANNELS 1 Yposition\n End Site {\n  OFFSET 0 0 1\n }\n}\n"
+            "MOTION\nFrames: 1\nFrame Time: 0.1\n90 5\n")
+    rig = read_bvh(write(tmp_path, text))
+    assert rig.skeleton.names == ["a", "b", "b_end"]
+    assert rig.skeleton.parents.tolist() == [-1, -1, 1]
+    np.testing.assert_allclose(rig.sample(0.0).translations, [[1, 0, 0], [0, 5, 0], [0, 5, 1]],
+                               atol=1e-12)
+
+
+# ---------------------------------------------------------------- fuzzing
+
+WORDS = ["nan", "inf", "-1", "1e999", "0", "99999999999999999999", "{", "}", "End", "x", "²", ""]
+
+
+@st.composite
+def mutated_tiny(draw):
+    data = bytearray(TINY.encode())
+    for _ in range(draw(st.integers(1, 3))):
+        kind = draw(st.sampled_from(["flip", "truncate", "word", "delete_line"]))
+        if kind == "flip" and data:
+            # Mostly printable bytes, so flips reach past the UTF-8 check into the parser.
+            data[draw(st.integers(0, len(data) - 1))] = draw(st.one_of(st.integers(32, 126),
+                                                                       st.integers(0, 255)))
+        elif kind == "truncate":
+            data = data[:draw(st.integers(0, len(data)))]
+        elif kind == "word":
+            words = data.split(b" ")
+            words[draw(st.integers(0, len(words) - 1))] = draw(st.sampled_from(WORDS)).encode()
+            data = bytearray(b" ".join(words))
+        elif kind == "delete_line":
+            lines = data.split(b"\n")
+            del lines[draw(st.integers(0, len(lines) - 1))]
+            data = bytearray(b"\n".join(lines))
+    return bytes(data)
+
+
+@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=mutated_tiny())
+def test_mutated_files_fail_only_with_skincli_errors(tmp_path, data):
+    path = tmp_path / "fuzz.bvh"
+    path.write_bytes(data)
+    try:
+        rig = read_bvh(path)
+    except SkincliError as error:
+        assert error.finding.file == str(path) and "\n" not in str(error)
+        return
+    for clip in rig.animations:
+        assert np.all(np.isfinite(clip.translations)) and np.all(np.isfinite(clip.rotations))
+        np.testing.assert_allclose(np.linalg.norm(clip.rotations, axis=-1), 1.0, atol=1e-9)

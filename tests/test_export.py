@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import skincli
+from skincli import export as export_module
 from skincli.cli import main
 from tests.conftest import ARM
 from tests.test_bvh import TINY, global_positions_by_hand
@@ -39,6 +40,37 @@ def test_npz_fields_match_the_python_api(tmp_path, capsys, arm_rig):
     assert data["joint_names"].tolist() == [words[1] for words in skel_lines]
     assert data["joint_parents"].tolist() == [-1, 0, 1]
     assert str(data["animation_name"]) == "bend"
+
+
+def test_streamed_npz_equals_the_arrays_in_memory(tmp_path, monkeypatch, arm_rig):
+    monkeypatch.setattr(export_module, "CHUNK_BYTES", 96 * arm_rig.mesh.vertex_count * 3)
+    assert export_module.chunk_frames(arm_rig.mesh.vertex_count) == 3  # 11 frames: 4 chunks
+    times = np.linspace(-0.2, 1.3, 11)
+    chunks = []
+    export_module.write_npz(tmp_path / "s.npz", arm_rig, times, "wave", loop=True,
+                            advance=chunks.append)
+    assert chunks == [3, 3, 3, 2]
+    expected = export_module.export_arrays(arm_rig, times, "wave", loop=True)
+    with np.load(tmp_path / "s.npz") as data:
+        assert sorted(data.files) == sorted(expected)
+        for name, array in expected.items():
+            assert data[name].dtype == array.dtype and data[name].shape == array.shape, name
+            np.testing.assert_array_equal(data[name], array)
+    np.testing.assert_array_equal(expected["positions"],
+                                  arm_rig.deform(arm_rig.sample(times, "wave", loop=True)))
+
+
+def test_interrupted_npz_leaves_nothing_partial(tmp_path, monkeypatch, arm_rig):
+    monkeypatch.setattr(export_module, "CHUNK_BYTES", 96 * arm_rig.mesh.vertex_count)
+    out = tmp_path / "out.npz"
+    out.write_bytes(b"previous")
+
+    def interrupt(count):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        export_module.write_npz(out, arm_rig, np.linspace(0, 1, 5), advance=interrupt)
+    assert out.read_bytes() == b"previous" and [p.name for p in tmp_path.iterdir()] == ["out.npz"]
 
 
 def test_max_influences_passes_through(tmp_path, capsys, arm_rig):

@@ -52,6 +52,9 @@ def export_command(ctx, rig, mesh, skeleton, animation_files, weights, animation
     export.check_writable(export.output_paths(output, 1))  # before loading anything
     loaded = load_rig(ctx, rig, mesh, skeleton, animation_files, weights)
     if kind == ".glb":
+        if explicit is not None or frames is not None:
+            note("skincli: note: a .glb holds every clip whole; --times/--frames are ignored",
+                 quiet)
         paths = export.output_paths(output, 1)
         export.make_folders(paths)
         export.write_glb_file(loaded, paths[0])
@@ -69,7 +72,7 @@ def export_command(ctx, rig, mesh, skeleton, animation_files, weights, animation
     options = dict(animation=animation, method=skinning, max_influences=max_influences,
                    interpolation=interp, loop=loop, advance=progress.advance)
     if kind == ".npz":
-        export.write_npz(paths[0], export.export_arrays(loaded, times, **options))
+        export.write_npz(paths[0], loaded, times, **options)
     else:
         export.write_frame_files(loaded, times, paths, **options)
     progress.close()

@@ -38,6 +38,7 @@ from .text import read_text
 MAX_JOINTS = 65536
 MAX_FRAMES = 10_000_000
 MAX_VALUES = 2**28  # frames x channels
+MIN_FRAME_TIME = 1e-9  # seconds; below it 1 / Frame Time stops being a usable key rate
 
 # channel name (lower case) -> (kind, axis)
 CHANNEL_NAMES = {f"{axis.lower()}{kind}": (kind, axis) for kind in ("position", "rotation")
@@ -224,10 +225,10 @@ def _channels(reader, joint: _Joint, fields, line_no) -> None:
         raise reader.error(line_no, f"{_what(joint)} cannot have CHANNELS", "BVH_SYNTAX")
     if joint.has_channels_line:
         raise reader.error(line_no, f"second CHANNELS line for {_what(joint)}", "BVH_SYNTAX")
-    if len(fields) < 2 or not fields[1].isdigit():
+    if len(fields) < 2 or not _is_whole(fields[1]):
         raise reader.error(line_no, "expected 'CHANNELS COUNT NAME...'", "BVH_SYNTAX")
     names = fields[2:]
-    if int(fields[1]) != len(names):
+    if len(fields[1].lstrip("0")) > 6 or int(fields[1]) != len(names):
         raise reader.error(line_no, f"CHANNELS declares {fields[1]} channels but names "
                            f"{len(names)}", "BVH_CHANNEL_COUNT")
     channels = []
@@ -260,10 +261,11 @@ def _read_motion_header(reader: _Reader, index: int, channel_count: int):
     """-> (frame count, frame time, index of the first line after 'Frame Time')."""
     frames_at = reader.next_content(index)
     frame_count = _header_value(reader, frames_at, _FRAMES, "Frames: COUNT", index)
-    if not frame_count.isdigit():
+    if not _is_whole(frame_count):
         raise reader.error(frames_at + 1, f"Frames must be a whole number, got {frame_count!r}",
                            "BVH_SYNTAX")
-    frame_count = int(frame_count)
+    # int() refuses over 4300 digits: anything over 12 is too large anyway.
+    frame_count = int(frame_count) if len(frame_count.lstrip("0")) <= 12 else 10**12
     if frame_count > MAX_FRAMES or frame_count * channel_count > MAX_VALUES:
         raise reader.error(frames_at + 1, f"Frames: {frame_count} is too large to be real "
                            f"(at most {min(MAX_FRAMES, MAX_VALUES // max(channel_count, 1))} "
@@ -274,6 +276,9 @@ def _read_motion_header(reader: _Reader, index: int, channel_count: int):
     if frame_time <= 0:
         raise reader.error(time_at + 1, f"Frame Time must be positive, got {word}",
                            "BVH_FRAME_TIME")
+    if frame_time < MIN_FRAME_TIME:
+        raise reader.error(time_at + 1, f"Frame Time {word} is too small to be real (at least "
+                           f"{MIN_FRAME_TIME} s)", "BVH_FRAME_TIME")
     return frame_count, frame_time, time_at + 1
 
 
@@ -304,13 +309,16 @@ def _read_frames(reader: _Reader, first: int, frame_count: int, channel_count: i
         few = "too few" if widths[k] < channel_count else "too many"
         raise reader.error(numbered[k][0], f"{few} values in frame {k}: {widths[k]}, expected "
                            f"{channel_count} (one per declared channel)", "BVH_FRAME_VALUES")
+    words = list(chain.from_iterable(rows))
     try:
-        values = np.array(list(chain.from_iterable(rows)), dtype=np.float64)
+        values = np.array(words, dtype=np.float64)
     except ValueError:
         values = None
     if values is None or not np.all(np.isfinite(values)):
-        for (line_no, _), words in zip(numbered, rows):
-            reader.numbers(line_no, words)
+        for (line_no, _), line_words in zip(numbered, rows):
+            reader.numbers(line_no, line_words)
+        # numpy refused a spelling Python's float() accepts (such as 1_000): use that.
+        values = np.array([float(w) for w in words], dtype=np.float64)
     return values.reshape(frame_count, channel_count)
 
 
@@ -346,6 +354,11 @@ def local_transforms(joints: list[_Joint], offsets: np.ndarray, values: np.ndarr
         angles = np.radians(values[:, np.array(member_columns)])  # (F, members, axes)
         rotations[:, members] = quat.from_euler(angles, order)
     return translations, rotations
+
+
+def _is_whole(word: str) -> bool:
+    """ASCII digits only: str.isdigit() also accepts '²', which int() refuses."""
+    return re.fullmatch(r"[0-9]+", word) is not None
 
 
 def _is_number(word: str) -> bool:
