@@ -237,3 +237,29 @@ def test_glb_round_trip(tmp_path, capsys, arm_rig):
         np.testing.assert_allclose(again.deform(again.sample(times, clip.name)), expected,
                                    rtol=0, atol=1e-6 * diagonal)
     assert [p.name for p in tmp_path.iterdir()] == ["arm.glb"]  # no temporary left
+
+
+REFERENCES = [("Fox_Walk_lbs", "Fox.glb"), ("Fox_Survey_dqs", "Fox.glb"),
+              ("RiggedSimple_Anim_0_lbs", "RiggedSimple.glb"),
+              ("SimpleSkin_Anim_0_lbs", "SimpleSkin/glTF-Embedded/SimpleSkin.gltf")]
+
+
+@pytest.mark.skipif(importlib.util.find_spec("skincli.formats.gltf") is None,
+                    reason="the glTF reader is not built yet")
+@pytest.mark.parametrize("reference, model", REFERENCES)
+def test_export_of_gltf_matches_blender(shared, tmp_path, capsys, reference, model):
+    """End to end through the command: Blender's skinned positions, in the reference's
+    vertex order, within 1e-5 of the bounding-box diagonal."""
+    expected = np.load(shared / "fixtures" / "reference" / f"{reference}.npz")
+    method = str(expected["method"])
+    if importlib.util.find_spec(f"skincli.{method}") is None and method != "lbs":
+        pytest.skip(f"skinning method {method} is not built yet")
+    out = tmp_path / "out.npz"
+    times = ",".join(repr(float(t)) for t in expected["times"])
+    status, err = export(capsys, shared / "fixtures" / "gltf" / model, "--times", times,
+                         "-a", int(expected["animation_index"]), "--skinning", method, "-o", out)
+    assert status == 0, err
+    positions = np.load(out)["positions"]
+    diagonal = np.linalg.norm(np.ptp(expected["positions"].reshape(-1, 3), axis=0))
+    assert positions.shape == expected["positions"].shape
+    np.testing.assert_allclose(positions, expected["positions"], rtol=0, atol=1e-5 * diagonal)

@@ -120,82 +120,143 @@ def _read_hierarchy(reader: _Reader, findings: Findings) -> tuple[list[_Joint], 
     if start is None or reader.lines[start].split()[0].upper() != "HIERARCHY":
         raise reader.error(1 if start is None else start + 1,
                            "not a BVH file: expected 'HIERARCHY' first", "BVH_MISSING_HIERARCHY")
-    joints: list[_Joint] = []
-    stack: list[_Joint] = []
-    pending: _Joint | None = None  # declared, waiting for its '{'
-    names: set[str] = set()
+    hierarchy = _Hierarchy(reader, findings)
     for index in range(start + 1, len(reader.lines)):
         fields = reader.lines[index].split()
-        line_no = index + 1
-        if not fields:
-            continue
+        if fields and hierarchy.take(fields, index + 1):
+            return hierarchy.joints, index + 1
+    raise hierarchy.unterminated()
+
+
+class _Hierarchy:
+    """Reading HIERARCHY one line at a time: the joints so far, the joints whose braces
+    are open (innermost last) and a joint declared whose '{' has not come yet."""
+
+    def __init__(self, reader: _Reader, findings: Findings):
+        self.reader, self.findings = reader, findings
+        self.joints: list[_Joint] = []
+        self.open: list[_Joint] = []
+        self.pending: _Joint | None = None
+        self.names: set[str] = set()
+
+    def take(self, fields: list[str], line_no: int) -> bool:
+        """Read one line; True when it is MOTION, which ends the hierarchy."""
         key = fields[0].upper()
-        if pending is not None and key != "{":
-            raise reader.error(line_no, f"expected '{{' after {_what(pending)} of line "
-                               f"{pending.line}", "BVH_UNBALANCED_BRACES")
-        if key == "MOTION":
-            _check_closed(reader, stack, line_no)
-            if not joints:
-                raise reader.error(line_no, "no ROOT before MOTION", "BVH_NO_JOINTS")
-            return joints, index + 1
-        if key in ("ROOT", "JOINT") or (key == "END" and [f.upper() for f in fields[1:2]] == ["SITE"]):
-            pending = _declare(reader, fields, line_no, len(joints), stack, names, findings)
-            joints.append(pending)
-            if len(joints) > MAX_JOINTS:
-                raise reader.error(line_no, f"more than {MAX_JOINTS} joints: too many to be "
-                                   "real", "FILE_SIZE_LIMIT")
-            if fields[-1] == "{":
-                stack.append(pending)
-                pending = None
-        elif key == "{":
-            if pending is None:
-                raise reader.error(line_no, "'{' without a ROOT, JOINT or End Site before it",
-                                   "BVH_UNBALANCED_BRACES")
-            stack.append(pending)
-            pending = None
-        elif key == "}":
-            if not stack:
-                raise reader.error(line_no, "'}' without a matching '{'", "BVH_UNBALANCED_BRACES")
-            closed = stack.pop()
-            if closed.offset is None:
-                raise reader.error(line_no, f"{_what(closed)} has no OFFSET", "BVH_SYNTAX")
-        elif key == "OFFSET":
-            _owner(reader, stack, line_no, "OFFSET").offset = _offset(reader, fields, line_no)
-        elif key == "CHANNELS":
-            _channels(reader, _owner(reader, stack, line_no, "CHANNELS"), fields, line_no)
+        if self.pending is not None and key != "{":
+            raise self.error(line_no, f"expected '{{' after {_what(self.pending)} of line "
+                             f"{self.pending.line}", "BVH_UNBALANCED_BRACES")
+        if key == "END" and [f.upper() for f in fields[1:2]] == ["SITE"]:
+            key = "END SITE"
+        action = {"MOTION": self.motion, "ROOT": self.declare, "JOINT": self.declare,
+                  "END SITE": self.declare, "{": self.open_brace, "}": self.close_brace,
+                  "OFFSET": self.offset, "CHANNELS": self.channels}.get(key)
+        if action is None:
+            raise self.error(line_no, f"unexpected {fields[0]!r}: expected ROOT, JOINT, "
+                             "End Site, OFFSET, CHANNELS, a brace or MOTION", "BVH_SYNTAX")
+        return action(key, fields, line_no) is True
+
+    def error(self, line_no: int, message: str, code: str) -> SkincliError:
+        return self.reader.error(line_no, message, code)
+
+    def motion(self, key, fields, line_no) -> bool:
+        if self.open:
+            raise self.error(line_no, f"MOTION before {_what(self.open[-1])} of line "
+                             f"{self.open[-1].line} is closed (missing '}}')",
+                             "BVH_UNBALANCED_BRACES")
+        if not self.joints:
+            raise self.error(line_no, "no ROOT before MOTION", "BVH_NO_JOINTS")
+        return True
+
+    def declare(self, key, fields, line_no) -> None:
+        if key == "ROOT" and self.open:
+            raise self.error(line_no, f"ROOT inside {_what(self.open[-1])}: is a '}}' missing?",
+                             "BVH_UNBALANCED_BRACES")
+        if key != "ROOT" and not self.open:
+            raise self.error(line_no, f"{' '.join(fields[:2])} outside any ROOT",
+                             "BVH_UNBALANCED_BRACES")
+        if len(self.joints) >= MAX_JOINTS:
+            raise self.error(line_no, f"more than {MAX_JOINTS} joints: too many to be real",
+                             "FILE_SIZE_LIMIT")
+        parent = self.open[-1] if self.open else None
+        words = fields[2:] if key == "END SITE" else fields[1:]
+        opens = bool(words) and words[-1] == "{"  # the brace may end the declaration line
+        if key == "END SITE":
+            name = f"{parent.name}_end"
         else:
-            raise reader.error(line_no, f"unexpected {fields[0]!r}: expected ROOT, JOINT, "
-                               "End Site, OFFSET, CHANNELS, a brace or MOTION", "BVH_SYNTAX")
-    if stack or pending:
-        open_joint = stack[-1] if stack else pending
-        raise reader.error(open_joint.line, f"{_what(open_joint)} is never closed (missing "
-                           "'}') and the file has no MOTION", "BVH_UNBALANCED_BRACES")
-    raise reader.error(len(reader.lines), "file ends without a MOTION section",
-                       "BVH_MISSING_MOTION")
+            name = " ".join(words[:-1] if opens else words)
+            if not name:
+                raise self.error(line_no, f"{fields[0]} without a name", "BVH_SYNTAX")
+        unique = _unique_name(name, self.names)
+        if unique != name and key != "END SITE":
+            self.findings.warn("BVH_DUPLICATE_JOINT", f"joint name {name!r} used twice; this "
+                               f"one is called {unique!r}", f"line {line_no}")
+        self.names.add(unique)
+        joint = _Joint(unique, len(self.joints), -1 if parent is None else parent.index,
+                       line_no, end_site=key == "END SITE")
+        self.joints.append(joint)
+        if opens:
+            self.open.append(joint)
+        else:
+            self.pending = joint
 
+    def open_brace(self, key, fields, line_no) -> None:
+        if self.pending is None:
+            raise self.error(line_no, "'{' without a ROOT, JOINT or End Site before it",
+                             "BVH_UNBALANCED_BRACES")
+        self.open.append(self.pending)
+        self.pending = None
 
-def _declare(reader, fields, line_no, index, stack, names, findings) -> _Joint:
-    key = fields[0].upper()
-    if key == "ROOT" and stack:
-        raise reader.error(line_no, f"ROOT inside {_what(stack[-1])}: is a '}}' missing?",
-                           "BVH_UNBALANCED_BRACES")
-    if key != "ROOT" and not stack:
-        raise reader.error(line_no, f"{' '.join(fields[:2])} outside any ROOT",
-                           "BVH_UNBALANCED_BRACES")
-    parent = stack[-1] if stack else None
-    if key == "END":
-        name = f"{parent.name}_end"
-    else:
-        name = " ".join(fields[1:-1] if fields[-1] == "{" else fields[1:])
-        if not name:
-            raise reader.error(line_no, f"{fields[0]} without a name", "BVH_SYNTAX")
-    unique = _unique_name(name, names)
-    if unique != name and key != "END":
-        findings.warn("BVH_DUPLICATE_JOINT", f"joint name {name!r} used twice; this one is "
-                      f"called {unique!r}", f"line {line_no}")
-    names.add(unique)
-    parent_index = -1 if parent is None else parent.index
-    return _Joint(unique, index, parent_index, line_no, end_site=key == "END")
+    def close_brace(self, key, fields, line_no) -> None:
+        if not self.open:
+            raise self.error(line_no, "'}' without a matching '{'", "BVH_UNBALANCED_BRACES")
+        closed = self.open.pop()
+        if closed.offset is None:
+            raise self.error(line_no, f"{_what(closed)} has no OFFSET", "BVH_SYNTAX")
+
+    def owner(self, line_no: int, keyword: str) -> _Joint:
+        if not self.open:
+            raise self.error(line_no, f"{keyword} outside any joint's braces",
+                             "BVH_UNBALANCED_BRACES")
+        return self.open[-1]
+
+    def offset(self, key, fields, line_no) -> None:
+        joint = self.owner(line_no, "OFFSET")
+        if len(fields) != 4:
+            raise self.error(line_no, f"OFFSET needs 3 numbers, found {len(fields) - 1}",
+                             "BVH_SYNTAX")
+        joint.offset = tuple(self.reader.numbers(line_no, fields[1:]))
+
+    def channels(self, key, fields, line_no) -> None:
+        joint = self.owner(line_no, "CHANNELS")
+        if joint.end_site:
+            raise self.error(line_no, f"{_what(joint)} cannot have CHANNELS", "BVH_SYNTAX")
+        if joint.has_channels_line:
+            raise self.error(line_no, f"second CHANNELS line for {_what(joint)}", "BVH_SYNTAX")
+        if len(fields) < 2 or not _is_whole(fields[1]):
+            raise self.error(line_no, "expected 'CHANNELS COUNT NAME...'", "BVH_SYNTAX")
+        names = fields[2:]
+        if len(fields[1].lstrip("0")) > 6 or int(fields[1]) != len(names):
+            raise self.error(line_no, f"CHANNELS declares {fields[1]} channels but names "
+                             f"{len(names)}", "BVH_CHANNEL_COUNT")
+        for name in names:
+            if name.lower() not in CHANNEL_NAMES:
+                raise self.error(line_no, f"unknown channel {name!r}: expected X/Y/Z followed "
+                                 "by 'position' or 'rotation'", "BVH_UNKNOWN_CHANNEL")
+            channel = CHANNEL_NAMES[name.lower()]
+            if channel in joint.channels:
+                raise self.error(line_no, f"channel {name!r} listed twice",
+                                 "BVH_DUPLICATE_CHANNEL")
+            joint.channels.append(channel)
+        joint.has_channels_line = True
+
+    def unterminated(self) -> SkincliError:
+        """The error for a file that ends before MOTION."""
+        unclosed = self.open[-1] if self.open else self.pending
+        if unclosed is not None:
+            return self.error(unclosed.line, f"{_what(unclosed)} is never closed (missing "
+                              "'}') and the file has no MOTION", "BVH_UNBALANCED_BRACES")
+        return self.error(len(self.reader.lines), "file ends without a MOTION section",
+                          "BVH_MISSING_MOTION")
 
 
 def _unique_name(name: str, taken: set[str]) -> str:
@@ -204,50 +265,6 @@ def _unique_name(name: str, taken: set[str]) -> str:
         number += 1
         candidate = f"{name}{number}"
     return candidate
-
-
-def _owner(reader, stack, line_no, keyword) -> _Joint:
-    if not stack:
-        raise reader.error(line_no, f"{keyword} outside any joint's braces",
-                           "BVH_UNBALANCED_BRACES")
-    return stack[-1]
-
-
-def _offset(reader, fields, line_no) -> tuple[float, float, float]:
-    if len(fields) != 4:
-        raise reader.error(line_no, f"OFFSET needs 3 numbers, found {len(fields) - 1}",
-                           "BVH_SYNTAX")
-    return tuple(reader.numbers(line_no, fields[1:]))
-
-
-def _channels(reader, joint: _Joint, fields, line_no) -> None:
-    if joint.end_site:
-        raise reader.error(line_no, f"{_what(joint)} cannot have CHANNELS", "BVH_SYNTAX")
-    if joint.has_channels_line:
-        raise reader.error(line_no, f"second CHANNELS line for {_what(joint)}", "BVH_SYNTAX")
-    if len(fields) < 2 or not _is_whole(fields[1]):
-        raise reader.error(line_no, "expected 'CHANNELS COUNT NAME...'", "BVH_SYNTAX")
-    names = fields[2:]
-    if len(fields[1].lstrip("0")) > 6 or int(fields[1]) != len(names):
-        raise reader.error(line_no, f"CHANNELS declares {fields[1]} channels but names "
-                           f"{len(names)}", "BVH_CHANNEL_COUNT")
-    channels = []
-    for name in names:
-        if name.lower() not in CHANNEL_NAMES:
-            raise reader.error(line_no, f"unknown channel {name!r}: expected X/Y/Z followed "
-                               "by 'position' or 'rotation'", "BVH_UNKNOWN_CHANNEL")
-        channel = CHANNEL_NAMES[name.lower()]
-        if channel in channels:
-            raise reader.error(line_no, f"channel {name!r} listed twice", "BVH_DUPLICATE_CHANNEL")
-        channels.append(channel)
-    joint.channels = channels
-    joint.has_channels_line = True
-
-
-def _check_closed(reader, stack, line_no) -> None:
-    if stack:
-        raise reader.error(line_no, f"MOTION before {_what(stack[-1])} of line "
-                           f"{stack[-1].line} is closed (missing '}}')", "BVH_UNBALANCED_BRACES")
 
 
 def _what(joint: _Joint) -> str:
@@ -299,8 +316,9 @@ def _read_frames(reader: _Reader, first: int, frame_count: int, channel_count: i
     if len(numbered) != frame_count:
         place = numbered[frame_count][0] if len(numbered) > frame_count else (
             numbered[-1][0] if numbered else first)
+        hint = " (is the file truncated?)" if len(numbered) < frame_count else ""
         raise reader.error(place, f"Frames: {frame_count} declared but {len(numbered)} frame "
-                           "lines follow", "BVH_FRAME_COUNT")
+                           f"lines follow{hint}", "BVH_FRAME_COUNT")
     rows = [line.split() for _, line in numbered]
     widths = np.fromiter(map(len, rows), np.int64, len(rows))
     wrong = np.flatnonzero(widths != channel_count)
