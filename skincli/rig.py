@@ -270,5 +270,6 @@ class Rig:
 
         if self.mesh is None or self.skin is None:
             raise SkincliError("has no skinned mesh to deform", self.source, code="NO_MESH")
-        positions, skinned_normals = deform(self.mesh, self.skin, pose, method, max_influences)
+        positions, skinned_normals = deform(self.mesh, self.skin, pose, method, max_influences,
+                                            cache_dir=self.source)
         return (positions, skinned_normals) if normals else positions
