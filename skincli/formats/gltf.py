@@ -2,8 +2,9 @@
 
 The model it builds:
 
-- Skeleton: every node of the default scene (joint or not), depth first from the
-  scene's roots, so ``parents[j] < j``; names from ``node.name`` or ``node<i>``
+- Skeleton: every node of the default scene (joint or not), parents first: in
+  node-index order when the file's order already puts parents first (then joint j is
+  node j), else depth first from the scene's roots; names from ``node.name`` or ``node<i>``
   (a repeated name gets ``.<i>`` appended so that names stay unique); rest pose =
   the node's TRS (a ``matrix`` is decomposed).
 - Clips: one per glTF animation. Key times are the sorted union of all of its channels'
@@ -499,8 +500,8 @@ def _short(value) -> str:
 
 
 class _SceneGraph:
-    """The default scene's nodes in skeleton order. order: node indices, depth first
-    from the scene's roots; joint_of: node index -> joint index; parents (J,) int32."""
+    """The default scene's nodes in skeleton order. order: node indices, parents
+    first; joint_of: node index -> joint index; parents (J,) int32."""
 
     def __init__(self, order: list[int], parent_of: dict[int, int]):
         self.order = order
@@ -524,7 +525,10 @@ def _scene_graph(doc: _Document) -> _SceneGraph:
                     top = parent_of[top]
                 if top not in roots:
                     roots.append(top)
-    return _SceneGraph(_reachable(roots, children), parent_of)
+    order = _reachable(roots, children)
+    if all(parent_of[n] < n for n in order if n in parent_of):
+        order = sorted(order)  # already parents first: keep joint j = node j
+    return _SceneGraph(order, parent_of)
 
 
 def _node_children(doc: _Document, nodes: list[dict]):
