@@ -2,7 +2,7 @@
 skinning with optimized centers of rotation").
 
 Once per mesh and weights, every vertex i gets a center of rotation: the rest surface
-averaged with the similarity of its skinning weights to vertex i's (their equations 1-2),
+averaged with the similarity of its skinning weights to vertex i's,
 
     c_i = ∫ s(w_i, w(v)) v dA / ∫ s(w_i, w(v)) dA,
     s(w_p, w_v) = Σ_{j≠k} w_pj w_pk w_vj w_vk exp(-(w_pj w_vk - w_pk w_vj)² / σ²),  σ = 0.1.
@@ -11,15 +11,15 @@ At run time a vertex turns by its bones' blended rotation R_i (the hemisphere-al
 normalized quaternion blend of dual quaternion skinning) about its center, which moves by
 linear blend skinning: p' = R_i (p - c_i) + Σ_k w_k M_k c_i; normals turn by R_i.
 
-The integral uses the paper's one-point rule: each triangle contributes
-s(w_i, w̄) · area · centroid with w̄ the mean of its corners' weights, after subdividing
-until the weights across an edge differ by less than ε = 0.1 (L2). Weights are linear
+The integral uses the one-point rule of the paper's discretization: each triangle
+contributes s(w_i, w̄) · area · centroid with w̄ the mean of its corners' weights, after
+subdividing until the weights across an edge differ by less than ε = 0.1 (L2). Weights are linear
 over a triangle, so instead of splitting edges in a conforming mesh each triangle is cut
 into 4^L congruent pieces, with the smallest L that brings its edges under ε (at most
 ``MAX_LEVEL``): the same quadrature, without rebuilding the mesh. The similarity vanishes
 unless both vertices weight the same two bones, so the sum runs per bone pair over only
 the vertices and triangles that have both, and vertices with equal weights share one
-center (the paper's observation that the center depends on the weights alone).
+center (it depends on the weights alone).
 
 Centers are cached on disk (``cached_centers``): beside the rig, or in the user cache
 when the rig's folder is read-only, keyed by a hash of the rest mesh and the weights.
@@ -54,9 +54,9 @@ _BLOCK = 1 << 21
 def center_of_rotation_blend(mesh: Mesh, skin: Skin, indices, weights, bone_matrices,
                              with_normals: bool = True, cache_dir=None):
     """Skin ``mesh`` with optimized centers of rotation. indices, weights (V, K) (after
-    any influence limit); bone_matrices (..., B, 4, 4). ``cache_dir`` is the rig's file or
-    folder, beside which the centers are cached. Returns positions (..., V, 3) and
-    normals (..., V, 3) or None."""
+    any influence limit; ``skin`` itself is not needed beyond them); bone_matrices
+    (..., B, 4, 4). ``cache_dir`` is the rig's file or folder, beside which the centers
+    are cached. Returns positions (..., V, 3) and normals (..., V, 3) or None."""
     centers = cached_centers(mesh.vertices, mesh.faces, indices, weights, cache_dir)
     return center_of_rotation_skin(mesh.vertices, mesh.normals if with_normals else None,
                                    centers, indices, weights, bone_matrices)
@@ -205,7 +205,7 @@ def cache_folders(rig_path) -> list[Path]:
     """Where a rig's centers may be cached, in order: its folder (a rig folder itself, or
     the folder of a rig file), then the user cache."""
     folders = []
-    if rig_path is not None:
+    if rig_path is not None and Path(rig_path).exists():  # never a folder made up here
         path = Path(rig_path)
         folders.append(path if path.is_dir() else path.parent)
     return folders + [user_cache_dir()]

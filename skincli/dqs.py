@@ -49,9 +49,12 @@ def hemisphere_signs(indices: np.ndarray, weights: np.ndarray, bone_quaternions:
     """(..., V, K) +1 or -1: the sign that puts each influence's rotation (..., B, 4) in
     the hemisphere of the vertex's strongest influence."""
     strongest = indices[np.arange(len(indices)), np.argmax(weights, axis=1)]
-    pivot = bone_quaternions[..., strongest, None, :]  # (..., V, 1, 4)
-    dots = np.sum(bone_quaternions[..., indices, :] * pivot, axis=-1)
-    return np.where(dots < 0, -1.0, 1.0)
+    pivot = bone_quaternions[..., strongest, :]  # (..., V, 4)
+    signs = np.empty(pivot.shape[:-1] + (indices.shape[1],))
+    for k in range(indices.shape[1]):  # one (..., V, 4) gather at a time, not (..., V, K, 4)
+        dots = np.sum(bone_quaternions[..., indices[:, k], :] * pivot, axis=-1)
+        signs[..., k] = np.where(dots < 0, -1.0, 1.0)
+    return signs
 
 
 def blended_rotations(indices, weights, bone_quaternions) -> np.ndarray:
@@ -59,7 +62,9 @@ def blended_rotations(indices, weights, bone_quaternions) -> np.ndarray:
     rotations (..., B, 4). The strongest bone's term is aligned with itself, so the sum's
     length is at least the largest weight and never zero."""
     signed = weights * hemisphere_signs(indices, weights, bone_quaternions)
-    blend = np.einsum("...vk,...vkc->...vc", signed, bone_quaternions[..., indices, :])
+    blend = np.zeros(signed.shape[:-1] + (4,))
+    for k in range(indices.shape[1]):
+        blend += signed[..., k, None] * bone_quaternions[..., indices[:, k], :]
     return quat.normalize(blend)
 
 

@@ -202,9 +202,13 @@ def test_second_call_reads_the_cache_beside_the_rig(tmp_path, counted, user_cach
     assert len(counted) == 1
     np.testing.assert_array_equal(first, second)
     assert len(list(rig.glob(".skincli-cor-*.npz"))) == 1 and not user_cache.exists()
-    # A rig file's cache goes in its folder too.
+    # A rig file's cache goes in its folder too; a path that does not exist is no folder.
+    (rig / "model.glb").touch()
     cor.cached_centers(vertices, faces, indices, weights, rig / "model.glb")
     assert len(counted) == 1
+    cor.cached_centers(vertices, faces, indices, weights, tmp_path / "missing" / "model.glb")
+    assert len(counted) == 2 and not (tmp_path / "missing").exists()
+    assert len(list(user_cache.glob(".skincli-cor-*.npz"))) == 1
 
 
 def test_changed_weights_or_mesh_recompute(tmp_path, counted):
