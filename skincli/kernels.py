@@ -27,6 +27,13 @@ _WEIGHT_DTYPES = (np.float32, np.float64)
 
 _compiled = None  # the numba dispatcher once built; False when numba is unavailable
 
+# Of numba's fast-math flags only "contract": it lets a*b + c become one fused
+# multiply-add (one rounding instead of two, so never less accurate), which is what makes
+# the kernel reach ~120 million vertices/s on 2 cores instead of ~95 (its inner loop is
+# bound by floating-point issue, not memory). Reassociation, no-NaN/no-Inf and
+# approximate division stay off, so results match the numpy path to rounding.
+_FASTMATH = {"contract"}
+
 
 def _lbs_kernel(vertices, normals, indices, weights, bones, out_positions, out_normals, one):
     """The numba body (compiled by ``_kernel``). vertices (V, 3), normals (V, 3) or
@@ -35,7 +42,7 @@ def _lbs_kernel(vertices, normals, indices, weights, bones, out_positions, out_n
     one: 1 as a scalar of the vertex dtype, so that literals do not promote float32
     arithmetic to float64 (numba follows numpy's scalar promotion rules).
     Returns the number of influences whose bone index is out of range (those are
-    skipped, never read)."""
+    skipped, their bone never read)."""
     vertex_count, influence_count = indices.shape
     frame_count, bone_count = bones.shape[0], bones.shape[1]
     with_normals = normals.shape[0] == vertex_count
@@ -46,13 +53,13 @@ def _lbs_kernel(vertices, normals, indices, weights, bones, out_positions, out_n
             zero = one - one
             m00 = m01 = m02 = m03 = m10 = m11 = m12 = m13 = m20 = m21 = m22 = m23 = zero
             for k in range(influence_count):
-                w = weights[v, k]
-                if w == 0:  # padding slots: skip the 12 multiply-adds and the load
-                    continue
                 b = indices[v, k]
-                if b >= bone_count or b < 0:
+                if b >= bone_count or b < 0:  # checked even at weight 0, as numpy would
                     if f == 0:
                         bad += 1
+                    continue
+                w = weights[v, k]
+                if w == 0:  # padding slots: skip the 12 multiply-adds
                     continue
                 m = bones[f, b]
                 m00 += w * m[0, 0]
@@ -107,9 +114,24 @@ def _kernel():
             _compiled = False
         else:
             _prange = numba.prange
-            _compiled = numba.njit(parallel=True, fastmath=False, cache=True,
-                                   nogil=True)(_lbs_kernel)
+            _compiled = numba.njit(parallel=True, fastmath=_FASTMATH, cache=True,
+                                   nogil=True, error_model="numpy")(_lbs_kernel)
     return _compiled or None
+
+
+# Below this many vertex-frames numpy skins in a few milliseconds, less than importing
+# numba and loading the cached kernel (~0.5 s) costs a process that has not yet done so.
+MIN_VERTEX_FRAMES = 4096
+
+
+def worthwhile(vertices, bone_matrices) -> bool:
+    """Whether skinning len(vertices) vertices in every frame of bone_matrices
+    (..., B, 4, 4) is large enough for the kernel (MIN_VERTEX_FRAMES), or the kernel
+    is loaded already (then any size is)."""
+    if _compiled:
+        return True
+    frames = int(np.prod(np.shape(bone_matrices)[:-3], dtype=np.int64))
+    return len(vertices) * frames >= MIN_VERTEX_FRAMES
 
 
 def available() -> bool:
@@ -135,12 +157,42 @@ def compact_influences(indices: np.ndarray, weights: np.ndarray, bone_count: int
             np.ascontiguousarray(weights, dtype=weight_dtype))
 
 
+def accepts(vertices, normals, indices, weights, bone_matrices) -> bool:
+    """Whether ``linear_blend`` takes these arrays as they are: real dtypes, integer
+    indices, (V, 3) vertices and normals, (V, K) indices and weights,
+    (..., B, 3|4, 4) bone matrices with B >= 1. ``skin.linear_blend`` leaves anything
+    else (broadcasting, odd dtypes) to numpy."""
+    arrays = [np.asarray(a) for a in (vertices, indices, weights, bone_matrices)]
+    vertices, indices, weights, bone_matrices = arrays
+    if any(a.dtype.kind not in "fiu" for a in arrays) or indices.dtype.kind not in "iu":
+        return False
+    if normals is not None and (np.asarray(normals).dtype.kind not in "fiu"
+                                or np.shape(normals) != vertices.shape):
+        return False
+    return (vertices.ndim == 2 and vertices.shape[1] == 3 and indices.ndim == 2
+            and len(indices) == len(vertices) and weights.shape == indices.shape
+            and bone_matrices.ndim >= 3 and bone_matrices.shape[-3] > 0
+            and bone_matrices.shape[-2:] in ((3, 4), (4, 4)))
+
+
 def _as_kernel_array(array, dtypes, fallback):
     """C-contiguous with one of ``dtypes`` (else ``fallback``), so the number of
     compiled specializations stays small."""
     array = np.asarray(array)
     dtype = array.dtype if array.dtype in dtypes else np.dtype(fallback)
     return np.ascontiguousarray(array, dtype=dtype)
+
+
+def _as_kernel_indices(indices):
+    """Indices as uint8/uint16/int32; wider integers are range-checked before the cast,
+    which would otherwise wrap them into range silently."""
+    indices = np.asarray(indices)
+    if indices.dtype.kind not in "iu":
+        raise ValueError(f"bone indices must be integers, got {indices.dtype.name}")
+    if indices.dtype not in _INDEX_DTYPES and indices.size:
+        if indices.min() < 0 or indices.max() > np.iinfo(np.int32).max:
+            raise IndexError("bone indices out of range")
+    return _as_kernel_array(indices, _INDEX_DTYPES, np.int32)
 
 
 def _output(out, shape, dtype, name):
@@ -152,6 +204,22 @@ def _output(out, shape, dtype, name):
     return out
 
 
+def _check_shapes(vertices, normals, indices, weights, bone_matrices):
+    """The kernel reads without bounds checks, so shapes are checked here."""
+    count = len(vertices)
+    if vertices.ndim != 2 or vertices.shape[1] != 3:
+        raise ValueError(f"vertices must be (V, 3), got {vertices.shape}")
+    if normals is not None and np.shape(normals) != (count, 3):
+        raise ValueError(f"normals must be ({count}, 3), got {np.shape(normals)}")
+    if indices.ndim != 2 or len(indices) != count or weights.shape != indices.shape:
+        raise ValueError(f"indices and weights must both be ({count}, K), "
+                         f"got {indices.shape} and {weights.shape}")
+    if bone_matrices.ndim < 3 or bone_matrices.shape[-2:] not in ((3, 4), (4, 4)):
+        raise ValueError(f"bone_matrices must be (..., B, 3|4, 4), got {bone_matrices.shape}")
+    if bone_matrices.shape[-3] == 0:
+        raise IndexError("skinning needs at least one bone")
+
+
 def linear_blend(vertices, normals, indices, weights, bone_matrices,
                  out_positions=None, out_normals=None):
     """Linear blend skinning with the compiled kernel.
@@ -161,35 +229,32 @@ def linear_blend(vertices, normals, indices, weights, bone_matrices,
     become int32), weights (V, K) float32|float64, bone_matrices (..., B, 3|4, 4).
     out_positions / out_normals: optional C-contiguous (..., V, 3) arrays of the output
     dtype to write into (reuse them across frames to avoid allocating).
-    Returns positions (..., V, 3) and normals (..., V, 3) or None.
-    Raises RuntimeError without numba, IndexError for bone indices out of range.
+    Returns positions (..., V, 3) and normals (..., V, 3) or None. Raises RuntimeError
+    without numba, IndexError when any slot names a bone outside 0..B-1.
     """
     kernel = _kernel()
     if kernel is None:
         raise RuntimeError("the compiled skinning kernel needs numba "
                            "(pip install 'skincli[fast]') and SKINCLI_NO_NUMBA unset")
     vertices = _as_kernel_array(vertices, _VERTEX_DTYPES, np.float64)
-    dtype = vertices.dtype
-    indices = _as_kernel_array(indices, _INDEX_DTYPES, np.int32)
+    indices = _as_kernel_indices(indices)
     weights = _as_kernel_array(weights, _WEIGHT_DTYPES, np.float64)
     bone_matrices = np.asarray(bone_matrices)
+    _check_shapes(vertices, normals, indices, weights, bone_matrices)
+    dtype, count = vertices.dtype, len(vertices)
     leading, bone_count = bone_matrices.shape[:-3], bone_matrices.shape[-3]
     bones = np.ascontiguousarray(bone_matrices[..., :3, :], dtype=dtype)
     bones = bones.reshape((-1, bone_count, 3, 4))
-    if bone_count == 0:
-        raise IndexError("skinning needs at least one bone")
-    with_normals = normals is not None
-    normals = (np.ascontiguousarray(normals, dtype=dtype) if with_normals
-               else np.empty((0, 3), dtype))
-    vertex_count = len(vertices)
-    shape = leading + (vertex_count, 3)
+    frames, shape = len(bones), leading + (count, 3)
     positions = _output(out_positions, shape, dtype, "out_positions")
-    skinned_normals = (_output(out_normals, shape, dtype, "out_normals") if with_normals
-                       else np.empty(leading + (0, 3), dtype))
-    frames = len(bones)
-    bad = kernel(vertices, normals, indices, weights, bones,
-                 positions.reshape((frames, vertex_count, 3)),
-                 skinned_normals.reshape((frames, -1, 3)), dtype.type(1))
+    if normals is None:
+        normals_in, normals_out = np.empty((0, 3), dtype), np.empty((frames, 0, 3), dtype)
+    else:
+        normals_in = np.ascontiguousarray(normals, dtype=dtype)
+        normals_out = _output(out_normals, shape, dtype, "out_normals")
+    bad = kernel(vertices, normals_in, indices, weights, bones,
+                 positions.reshape((frames, count, 3)),
+                 normals_out.reshape((frames, len(normals_in), 3)), dtype.type(1))
     if bad:
-        raise IndexError(f"{bad} weighted influences name a bone outside 0..{bone_count - 1}")
-    return positions, (skinned_normals if with_normals else None)
+        raise IndexError(f"{bad} influences name a bone outside 0..{bone_count - 1}")
+    return positions, (None if normals is None else normals_out)

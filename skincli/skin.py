@@ -57,7 +57,24 @@ def blend_matrices(indices: np.ndarray, weights: np.ndarray, bone_matrices: np.n
 
 def linear_blend(vertices, normals, indices, weights, bone_matrices):
     """Linear blend skinning of vertices (V, 3) and normals (V, 3) or None with
-    bone_matrices (..., B, 4, 4). Returns positions (..., V, 3), normals or None."""
+    bone_matrices (..., B, 4, 4). Returns positions (..., V, 3), normals or None.
+    Runs the compiled kernel (``skincli.kernels``, float64) when numba is installed
+    and the work is large enough to repay importing it, else ``linear_blend_numpy``;
+    both give the same result to rounding."""
+    from . import kernels  # light: numba itself is imported on the first kernel call
+
+    if kernels.worthwhile(vertices, bone_matrices) and kernels.available() and \
+            kernels.accepts(vertices, normals, indices, weights, bone_matrices):
+        try:
+            return kernels.linear_blend(np.asarray(vertices, np.float64), normals, indices,
+                                        weights, bone_matrices)
+        except IndexError:
+            pass  # numpy wraps negative indices and raises its own IndexError for others
+    return linear_blend_numpy(vertices, normals, indices, weights, bone_matrices)
+
+
+def linear_blend_numpy(vertices, normals, indices, weights, bone_matrices):
+    """``linear_blend`` in plain numpy (the path without numba, SKINCLI_NO_NUMBA=1)."""
     blended = blend_matrices(indices, weights, bone_matrices)
     linear = blended[..., :3]
     positions = np.einsum("...vij,vj->...vi", linear, vertices) + blended[..., 3]

@@ -1,0 +1,228 @@
+"""The compiled skinning kernel against the numpy path and the textbook formula.
+
+The reference gathers every influence's bone matrix, (V, K, 3, 4), and contracts with
+einsum: the formula as written, sharing no code with either implementation.
+"""
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from skincli import kernels, skin
+from tests.conftest import ROOT
+
+numba = pytest.importorskip("numba", reason="the compiled kernel needs numba (extra 'fast')")
+
+seeds = st.integers(0, 2**32 - 1)
+
+
+def reference_lbs(vertices, normals, indices, weights, bone_matrices):
+    """Σ_k w_k M_{i_k} [p; 1] by gather-then-einsum, in float64, for bone_matrices
+    (..., B, 4, 4)."""
+    gathered = np.asarray(bone_matrices, np.float64)[..., indices, :3, :]  # (..., V, K, 3, 4)
+    blended = np.einsum("vk,...vkij->...vij", np.asarray(weights, np.float64), gathered)
+    positions = np.einsum("...vij,vj->...vi", blended[..., :3], vertices) + blended[..., 3]
+    skinned = np.einsum("...vij,vj->...vi", blended[..., :3], normals)
+    length = np.linalg.norm(skinned, axis=-1, keepdims=True)
+    return positions, skinned / np.where(length > 0, length, 1.0)
+
+
+def random_rig(rng, vertex_count, influences, bone_count, frames=()):
+    """Vertices, unit normals, indices, weights (rows sum to 1, about a quarter of the
+    slots zero) and near-rigid affine bone matrices (frames..., B, 4, 4)."""
+    vertices = rng.normal(size=(vertex_count, 3))
+    normals = rng.normal(size=(vertex_count, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    indices = rng.integers(0, bone_count, size=(vertex_count, influences))
+    weights = rng.uniform(size=(vertex_count, influences))
+    weights[rng.uniform(size=weights.shape) < 0.25] = 0.0
+    weights[:, 0] += 1e-3  # no all-zero rows here; those have their own test
+    weights /= weights.sum(axis=1, keepdims=True)
+    matrices = np.tile(np.eye(4), tuple(frames) + (bone_count, 1, 1))
+    matrices[..., :3, :] += 0.3 * rng.normal(size=tuple(frames) + (bone_count, 3, 4))
+    return vertices, normals, indices, weights, matrices
+
+
+def numpy_path(monkeypatch, *arrays):
+    monkeypatch.setenv("SKINCLI_NO_NUMBA", "1")
+    try:
+        return skin.linear_blend(*arrays)
+    finally:
+        monkeypatch.delenv("SKINCLI_NO_NUMBA")
+
+
+@given(seeds, st.integers(1, 8), st.integers(1, 40), st.sampled_from([(), (1,), (3,), (2, 2)]))
+@settings(max_examples=60, deadline=None)  # the first example compiles or loads the kernel
+def test_kernel_numpy_and_reference_agree_in_float64(seed, influences, bone_count, frames):
+    rng = np.random.default_rng(seed)
+    rig = random_rig(rng, 50, influences, bone_count, frames)
+    expected_positions, expected_normals = reference_lbs(*rig)
+    fast = kernels.linear_blend(*rig)
+    with pytest.MonkeyPatch.context() as monkeypatch:
+        plain = numpy_path(monkeypatch, *rig)
+    for positions, normals in (fast, plain):
+        assert positions.shape == normals.shape == tuple(frames) + (50, 3)
+        np.testing.assert_allclose(positions, expected_positions, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(normals, expected_normals, rtol=1e-9, atol=1e-9)
+
+
+@given(seeds, st.integers(1, 8), st.sampled_from([np.float32, np.float64]))
+@settings(max_examples=40, deadline=None)
+def test_float32_kernel_with_compact_arrays_agrees_to_1e4_relative(seed, influences, weight_dtype):
+    rng = np.random.default_rng(seed)
+    vertices, normals, indices, weights, matrices = random_rig(rng, 64, influences, 24, (2,))
+    compact_indices, compact_weights = kernels.compact_influences(indices, weights, 24, weight_dtype)
+    assert compact_indices.dtype == np.uint8 and compact_weights.dtype == weight_dtype
+    positions, skinned = kernels.linear_blend(vertices.astype(np.float32), normals.astype(np.float32),
+                                              compact_indices, compact_weights, matrices)
+    assert positions.dtype == skinned.dtype == np.float32
+    expected_positions, expected_normals = reference_lbs(vertices, normals, indices, weights, matrices)
+    scale = np.abs(expected_positions).max()
+    np.testing.assert_allclose(positions, expected_positions, rtol=1e-4, atol=1e-4 * scale)
+    np.testing.assert_allclose(skinned, expected_normals, rtol=1e-4, atol=1e-4)
+
+
+def test_zero_weight_slots_contribute_nothing():
+    rng = np.random.default_rng(7)
+    vertices, normals, indices, weights, matrices = random_rig(rng, 200, 2, 10)
+    # Two extra slots of weight 0 pointing at a bone with a wild matrix.
+    matrices = np.concatenate([matrices, 1e6 * np.ones((1, 4, 4))])
+    padded_indices = np.concatenate([indices, np.full((200, 2), 10)], axis=1).astype(np.int32)
+    padded_weights = np.concatenate([weights, np.zeros((200, 2))], axis=1)
+    padded = kernels.linear_blend(vertices, normals, padded_indices, padded_weights, matrices)
+    unpadded = kernels.linear_blend(vertices, normals, indices, weights, matrices)
+    np.testing.assert_array_equal(padded[0], unpadded[0])
+    np.testing.assert_array_equal(padded[1], unpadded[1])
+
+
+def test_all_zero_weights_give_the_origin_and_a_zero_normal_like_numpy(monkeypatch):
+    rng = np.random.default_rng(8)
+    vertices, normals, indices, weights, matrices = random_rig(rng, 10, 3, 4)
+    weights[::2] = 0.0
+    positions, skinned = kernels.linear_blend(vertices, normals, indices, weights, matrices)
+    np.testing.assert_array_equal(positions[::2], 0.0)
+    np.testing.assert_array_equal(skinned[::2], 0.0)
+    plain = numpy_path(monkeypatch, vertices, normals, indices, weights, matrices)
+    np.testing.assert_allclose(positions, plain[0], atol=1e-12)
+    np.testing.assert_allclose(skinned, plain[1], atol=1e-12)
+
+
+@pytest.mark.parametrize("bone_count, dtype", [(256, np.uint8), (257, np.uint16),
+                                               (300, np.uint16), (70000, np.int32)])
+def test_index_dtype_is_the_smallest_that_holds_every_bone(bone_count, dtype):
+    assert kernels.index_dtype(bone_count) == dtype
+    assert np.iinfo(dtype).max >= bone_count - 1
+
+
+def test_more_than_256_bones_uses_uint16_indices_and_agrees():
+    rng = np.random.default_rng(9)
+    vertices, normals, indices, weights, matrices = random_rig(rng, 500, 4, 300)
+    indices[:, 0] = rng.integers(256, 300, size=500)  # every vertex uses a bone past 255
+    compact, _ = kernels.compact_influences(indices, weights, 300)
+    assert compact.dtype == np.uint16
+    positions, skinned = kernels.linear_blend(vertices, normals, compact, weights, matrices)
+    expected = reference_lbs(vertices, normals, indices, weights, matrices)
+    np.testing.assert_allclose(positions, expected[0], atol=1e-9)
+    np.testing.assert_allclose(skinned, expected[1], atol=1e-9)
+
+
+def test_out_of_range_index_raises_instead_of_reading_past_the_bones(monkeypatch):
+    rng = np.random.default_rng(10)
+    rig = list(random_rig(rng, 5000, 2, 4))
+    rig[2][17, 1] = 4
+    with pytest.raises(IndexError, match="outside 0..3"):
+        kernels.linear_blend(*rig)
+    rig[1] = None  # weight 0 does not excuse a bad index, as with numpy indexing
+    rig[3][17, 1] = 0.0
+    with pytest.raises(IndexError):
+        kernels.linear_blend(*rig)
+    with pytest.raises(IndexError):  # skin.linear_blend leaves it to numpy, which refuses too
+        skin.linear_blend(*rig)
+    rig[2] = rig[2].astype(np.int64) + 2**32  # would wrap to a valid int32 if cast blindly
+    with pytest.raises(IndexError):
+        kernels.linear_blend(*rig)
+
+
+def test_negative_indices_keep_numpy_meaning_through_skin_linear_blend(monkeypatch):
+    rng = np.random.default_rng(11)
+    rig = list(random_rig(rng, 5000, 2, 4))
+    rig[2][:, 1] -= 4  # -4..-1: numpy counts from the end, so the same bones
+    positions, normals = skin.linear_blend(*rig)
+    expected = reference_lbs(rig[0], rig[1], rig[2] % 4, rig[3], rig[4])
+    np.testing.assert_allclose(positions, expected[0], atol=1e-9)
+    np.testing.assert_allclose(normals, expected[1], atol=1e-9)
+
+
+def test_output_arrays_are_written_in_place_and_checked():
+    rng = np.random.default_rng(12)
+    vertices, normals, indices, weights, matrices = random_rig(rng, 100, 4, 8, (3,))
+    vertices, normals = vertices.astype(np.float32), normals.astype(np.float32)
+    out_positions = np.full((3, 100, 3), np.nan, np.float32)
+    out_normals = np.full((3, 100, 3), np.nan, np.float32)
+    positions, skinned = kernels.linear_blend(vertices, normals, indices, weights, matrices,
+                                              out_positions, out_normals)
+    assert positions is out_positions and skinned is out_normals
+    expected = reference_lbs(vertices, normals, indices, weights, matrices)
+    np.testing.assert_allclose(out_positions, expected[0], rtol=1e-4, atol=1e-4)
+    with pytest.raises(ValueError, match="out_positions"):
+        kernels.linear_blend(vertices, normals, indices, weights, matrices,
+                             np.empty((3, 100, 3)), out_normals)  # float64 for float32 vertices
+
+
+def test_without_normals_returns_none():
+    rng = np.random.default_rng(13)
+    vertices, _, indices, weights, matrices = random_rig(rng, 30, 3, 5)
+    positions, skinned = kernels.linear_blend(vertices, None, indices, weights, matrices[:, :3])
+    assert skinned is None
+    np.testing.assert_allclose(positions, reference_lbs(vertices, vertices, indices, weights,
+                                                        matrices)[0], atol=1e-9)
+
+
+def test_skin_linear_blend_uses_the_kernel_unless_disabled(monkeypatch):
+    rng = np.random.default_rng(14)
+    rig = random_rig(rng, kernels.MIN_VERTEX_FRAMES, 4, 16)
+    calls = []
+    real = kernels.linear_blend
+    monkeypatch.setattr(kernels, "linear_blend", lambda *a: calls.append(1) or real(*a))
+    fast = skin.linear_blend(*rig)
+    assert calls == [1]
+    monkeypatch.setenv("SKINCLI_NO_NUMBA", "1")
+    assert not kernels.available()
+    plain = skin.linear_blend(*rig)
+    assert calls == [1]
+    assert fast[0].dtype == plain[0].dtype == np.float64
+    np.testing.assert_allclose(fast[0], plain[0], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(fast[1], plain[1], rtol=1e-12, atol=1e-12)
+
+
+def run_python(code, **env):
+    return subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                          env={**os.environ, **env}, timeout=120)
+
+
+def test_numba_is_imported_only_when_skinning_first_runs():
+    code = ("import sys, numpy as np; import skincli, skincli.skin, skincli.kernels, skincli.cli\n"
+            "print('numba' in sys.modules)\n"
+            "skincli.kernels.linear_blend(np.zeros((1, 3)), None, np.zeros((1, 1), np.int32),\n"
+            "                             np.ones((1, 1)), np.eye(4)[None])\n"
+            "print('numba' in sys.modules)")
+    result = run_python(code)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.split() == ["False", "True"]
+
+
+def test_without_numba_the_numpy_path_runs():
+    code = ("import sys; sys.modules['numba'] = None\n"  # makes `import numba` fail
+            "import numpy as np; from skincli import kernels, skin\n"
+            "print(kernels.available())\n"
+            "p, n = skin.linear_blend(np.ones((5000, 3)), None, np.zeros((5000, 1), np.int32),\n"
+            "                         np.ones((5000, 1)), 2 * np.eye(4)[None])\n"
+            "print(p[0, 0], p[0, 1])")
+    result = run_python(code)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.split() == ["False", "2.0", "2.0"]
