@@ -559,6 +559,16 @@ def test_skeleton_is_every_node_parents_first_with_names(tmp_path):
     assert rig.mesh is None and rig.skin is None
 
 
+def test_parents_first_node_order_is_kept_so_joint_j_is_node_j(tmp_path):
+    b = Builder()
+    b.node(name="root", children=[2, 1])  # depth first would give root, c, a
+    b.node(root=False, name="a")
+    b.node(root=False, name="c")
+    rig = read_gltf(b.glb(tmp_path / "order.glb"))
+    assert rig.skeleton.names == ["root", "a", "c"]
+    assert rig.skeleton.parents.tolist() == [-1, 0, 0]
+
+
 # ---------------------------------------------------------------- bad input
 
 
@@ -672,6 +682,18 @@ def test_animation_problems(tmp_path):
     rig = read_gltf(simple_file(tmp_path, mutate=rotations([0, 0, 0, 2, 0, 0, 0, 1])))
     assert codes(rig) == ["ACCESSOR_NON_UNIT"]
     np.testing.assert_allclose(rig.clip(0).rotations[0, 0], [0, 0, 0, 1])
+
+
+def test_an_accessor_is_checked_for_each_use(tmp_path):
+    """The rotation output (VEC4) reused as a translation output must fail even though
+    it was read (and cached) once as a valid rotation."""
+    def mutate(b):
+        output = b.doc["animations"][0]["samplers"][0]["output"]
+        b.doc["animations"][0]["samplers"].append({"input": 1, "output": output})
+        b.doc["animations"][0]["samplers"][1]["input"] = b.doc["animations"][0]["samplers"][0]["input"]
+        b.doc["animations"][0]["channels"].append(
+            {"sampler": 1, "target": {"node": 1, "path": "translation"}})
+    expect_error(simple_file(tmp_path, mutate=mutate), "ACCESSOR_INVALID_FORMAT")
 
 
 def test_skin_problems(tmp_path):

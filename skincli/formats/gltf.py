@@ -211,7 +211,7 @@ class _Document:
     def __init__(self, path: Path, root: dict, binary: bytes | None, findings: Findings):
         self.path, self.root, self.binary, self.findings = path, root, binary, findings
         self._buffers: dict[int, bytes] = {}
-        self._accessors: dict[tuple[int, bool], np.ndarray] = {}
+        self._accessors: dict[tuple, np.ndarray] = {}
 
     def error(self, code: str, message: str, place=None) -> SkincliError:
         return SkincliError(message, self.path, place, code)
@@ -366,7 +366,7 @@ class _Document:
         matrices, checked against the formats allowed for ``use`` (a FORMATS key) and
         ``types``. ``decode``: floats (normalized integers mapped to [0, 1] / [-1, 1]);
         otherwise the integers as stored."""
-        key = (index, decode)
+        key = (index, use, types, decode)  # the checks depend on the use, so does the cache
         if key not in self._accessors:
             values = self._read_accessor(index, use, types, place, decode)
             values.flags.writeable = False
