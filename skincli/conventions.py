@@ -11,6 +11,9 @@
 - Space is right-handed, Y up, +Z forward (glTF's axes); lengths in the file's units
   (the bundled cat is about 0.5 long); time in seconds; angles in radians inside the
   library (BVH's degrees are converted in its reader).
+- Texture coordinates follow OBJ/OpenGL: v = 0 is the bottom row of the image, while
+  texture arrays keep the image's top row first. glTF's v (0 at the top) is flipped in
+  its reader and writer.
 - A skeleton's joints are in topological order: ``parents[j] < j``, roots have -1.
   Readers that meet another order reorder once, at load time.
 - Arrays are float64 unless stated; shapes are written (F, J, 4): F frames or times,
