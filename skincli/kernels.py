@@ -25,7 +25,7 @@ _VERTEX_DTYPES = (np.float32, np.float64)
 _INDEX_DTYPES = (np.uint8, np.uint16, np.int32)
 _WEIGHT_DTYPES = (np.float32, np.float64)
 
-_compiled = None  # the numba dispatcher once built; False when numba is unavailable
+_compiled = None  # {"lbs", "fk"} numba dispatchers once built; False without numba
 
 # Of numba's fast-math flags only "contract": it lets a*b + c become one fused
 # multiply-add (one rounding instead of two, so never less accurate), which is what makes
@@ -90,6 +90,52 @@ def _lbs_kernel(vertices, normals, indices, weights, bones, out_positions, out_n
     return bad
 
 
+def _fk_kernel(parents, translations, rotations, out_translations, out_rotations,
+               out_matrices):
+    """The numba body of ``forward_kinematics``: parents (J,) with parents[j] < j,
+    local translations (N, J, 3) and rotations (N, J, 4) -> global ones and the
+    global matrices (N, J, 4, 4). Parallel over frames, joints in order within a frame.
+    Each formula is written in the operation order of ``pose.global_pose`` and
+    ``pose.local_matrices`` (quat.rotate, quat.multiply, quat.normalize,
+    quat.to_matrix), so without fast-math the results are bit for bit the same."""
+    frame_count, joint_count = translations.shape[0], translations.shape[1]
+    for n in _prange(frame_count):
+        for j in range(joint_count):
+            tx, ty, tz = translations[n, j, 0], translations[n, j, 1], translations[n, j, 2]
+            x, y, z, w = (rotations[n, j, 0], rotations[n, j, 1], rotations[n, j, 2],
+                          rotations[n, j, 3])
+            p = parents[j]
+            if p >= 0:
+                ux, uy, uz, uw = (out_rotations[n, p, 0], out_rotations[n, p, 1],
+                                  out_rotations[n, p, 2], out_rotations[n, p, 3])
+                cx, cy, cz = uy * tz - uz * ty, uz * tx - ux * tz, ux * ty - uy * tx
+                dx, dy, dz = uy * cz - uz * cy, uz * cx - ux * cz, ux * cy - uy * cx
+                tx = out_translations[n, p, 0] + (tx + 2.0 * (uw * cx + dx))
+                ty = out_translations[n, p, 1] + (ty + 2.0 * (uw * cy + dy))
+                tz = out_translations[n, p, 2] + (tz + 2.0 * (uw * cz + dz))
+                gx = uw * x + ux * w + uy * z - uz * y
+                gy = uw * y - ux * z + uy * w + uz * x
+                gz = uw * z + ux * y - uy * x + uz * w
+                gw = uw * w - ux * x - uy * y - uz * z
+                norm = np.sqrt(gx * gx + gy * gy + gz * gz + gw * gw)
+                x, y, z, w = gx / norm, gy / norm, gz / norm, gw / norm
+            out_translations[n, j, 0], out_translations[n, j, 1] = tx, ty
+            out_translations[n, j, 2] = tz
+            out_rotations[n, j, 0], out_rotations[n, j, 1] = x, y
+            out_rotations[n, j, 2], out_rotations[n, j, 3] = z, w
+            _write_matrix(out_matrices[n, j], x, y, z, w, tx, ty, tz)
+
+
+def _write_matrix(m, x, y, z, w, tx, ty, tz):
+    """m (4, 4) = [R(q) t; 0 0 0 1], R as quat.to_matrix computes it."""
+    xx, yy, zz = x * x, y * y, z * z
+    xy, xz, yz, wx, wy, wz = x * y, x * z, y * z, w * x, w * y, w * z
+    m[0, 0], m[0, 1], m[0, 2], m[0, 3] = 1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy), tx
+    m[1, 0], m[1, 1], m[1, 2], m[1, 3] = 2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx), ty
+    m[2, 0], m[2, 1], m[2, 2], m[2, 3] = 2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy), tz
+    m[3, 0], m[3, 1], m[3, 2], m[3, 3] = 0.0, 0.0, 0.0, 1.0
+
+
 def _prange(n):
     """range() when the body runs as plain Python; numba's prange replaces it when the
     kernel is compiled (``_kernel`` swaps the global before compiling)."""
@@ -101,10 +147,11 @@ def numba_disabled() -> bool:
     return os.environ.get("SKINCLI_NO_NUMBA", "").strip().lower() not in ("", "0", "false")
 
 
-def _kernel():
-    """The compiled kernel, or None without numba (or with SKINCLI_NO_NUMBA set).
-    Imports numba on the first call only."""
-    global _compiled, _prange
+def _kernels():
+    """The compiled kernels {"lbs": ..., "fk": ...}, or None without numba (or with
+    SKINCLI_NO_NUMBA set). Imports numba on the first call only; each kernel compiles
+    (or loads from the disk cache) on its own first call."""
+    global _compiled, _prange, _write_matrix
     if numba_disabled():
         return None
     if _compiled is None:
@@ -114,9 +161,18 @@ def _kernel():
             _compiled = False
         else:
             _prange = numba.prange
-            _compiled = numba.njit(parallel=True, fastmath=_FASTMATH, cache=True,
-                                   nogil=True, error_model="numpy")(_lbs_kernel)
+            _write_matrix = numba.njit(inline="always", cache=True)(_write_matrix)
+            options = dict(parallel=True, cache=True, nogil=True, error_model="numpy")
+            _compiled = {"lbs": numba.njit(fastmath=_FASTMATH, **options)(_lbs_kernel),
+                         # FK is cheap: plain IEEE arithmetic keeps it identical to numpy.
+                         "fk": numba.njit(fastmath=False, **options)(_fk_kernel)}
     return _compiled or None
+
+
+def _kernel():
+    """The compiled skinning kernel, or None."""
+    compiled = _kernels()
+    return compiled["lbs"] if compiled else None
 
 
 # Below this many vertex-frames numpy skins in a few milliseconds, less than importing
@@ -126,8 +182,8 @@ MIN_VERTEX_FRAMES = 4096
 
 def worthwhile(vertices, bone_matrices) -> bool:
     """Whether skinning len(vertices) vertices in every frame of bone_matrices
-    (..., B, 4, 4) is large enough for the kernel (MIN_VERTEX_FRAMES), or the kernel
-    is loaded already (then any size is)."""
+    (..., B, 4, 4) is large enough for the kernel (MIN_VERTEX_FRAMES), or numba is
+    loaded already (then any size is)."""
     if _compiled:
         return True
     frames = int(np.prod(np.shape(bone_matrices)[:-3], dtype=np.int64))
@@ -137,6 +193,38 @@ def worthwhile(vertices, bone_matrices) -> bool:
 def available() -> bool:
     """Whether the compiled kernel can run (numba installed and not disabled)."""
     return _kernel() is not None
+
+
+# Forward kinematics of fewer joint-frames takes numpy well under 10 ms.
+MIN_JOINT_FRAMES = 8192
+
+
+def forward_kinematics(parents, translations, rotations):
+    """Global translations (..., J, 3), rotations (..., J, 4) and matrices
+    (..., J, 4, 4) of local rigid transforms, as ``pose.global_pose`` followed by
+    ``pose.local_matrices`` computes them; None when the compiled kernel is unavailable
+    or the work is below MIN_JOINT_FRAMES (and no kernel is loaded yet), so the caller
+    runs numpy. parents (J,) int, parents[j] < j, roots -1."""
+    shape = np.shape(translations)
+    if len(shape) < 2 or shape[-1] != 3 or np.shape(rotations) != shape[:-1] + (4,):
+        return None
+    if not _compiled and np.prod(shape[:-1], dtype=np.int64) < MIN_JOINT_FRAMES:
+        return None
+    compiled = _kernels()
+    if compiled is None:
+        return None
+    translations = np.ascontiguousarray(translations, dtype=np.float64)
+    rotations = np.ascontiguousarray(rotations, dtype=np.float64)
+    lead, joints = shape[:-2], shape[-2]
+    frames = int(np.prod(lead, dtype=np.int64))
+    out_t = np.empty(lead + (joints, 3))
+    out_q = np.empty(lead + (joints, 4))
+    out_m = np.empty(lead + (joints, 4, 4))
+    compiled["fk"](np.ascontiguousarray(parents, dtype=np.int32),
+                   translations.reshape(frames, joints, 3), rotations.reshape(frames, joints, 4),
+                   out_t.reshape(frames, joints, 3), out_q.reshape(frames, joints, 4),
+                   out_m.reshape(frames, joints, 4, 4))
+    return out_t, out_q, out_m
 
 
 def index_dtype(bone_count: int) -> np.dtype:

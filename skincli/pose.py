@@ -57,6 +57,12 @@ def forward_kinematics(skeleton: Skeleton, translations, rotations, scales=None,
                        times=None) -> Pose:
     """Global pose of local transforms; see the module docstring."""
     if scales is None or np.allclose(scales, 1.0):
+        from . import kernels  # compiled FK for large batches; same bits as below
+
+        fast = kernels.forward_kinematics(skeleton.parents, translations, rotations)
+        if fast is not None:
+            global_t, global_q, matrices = fast
+            return Pose(matrices, global_t, global_q, times)
         global_t, global_q = global_pose(skeleton, translations, rotations)
         matrices = local_matrices(global_t, global_q)
     else:

@@ -47,15 +47,48 @@ def _hermite(p0, m0, p1, m1, u, span):
             + (-2 * u3 + 3 * u2) * p1 + (u3 - u2) * span * m1)
 
 
+def _slerp_keys(a, b, u):
+    """quat.slerp(a, b, u) for keys a, b (T, J, 4) and one u (T,) per time: the same
+    formula with fewer passes over (T, J, 4) arrays. The hemisphere flip goes into b's
+    weight instead of negating b, and sin(theta) is sqrt(1 - dot^2)."""
+    dot = np.einsum("...i,...i->...", a, b)
+    flip = dot < 0
+    dot = np.minimum(np.abs(dot), 1.0)
+    theta = np.arccos(dot)
+    sin_theta = np.sqrt((1.0 - dot) * (1.0 + dot))
+    small = sin_theta < quat._SLERP_LINEAR_THRESHOLD
+    sin_theta = np.maximum(sin_theta, quat._SLERP_LINEAR_THRESHOLD)  # small ones: see below
+    uu = u[:, None]
+    wa = np.sin((1.0 - uu) * theta)
+    wa /= sin_theta
+    wb = np.sin(uu * theta)
+    wb /= sin_theta
+    if small.any():  # nearly equal keys (a joint at rest): lerp, exact to second order
+        np.copyto(wa, np.broadcast_to(1.0 - uu, wa.shape), where=small)
+        np.copyto(wb, np.broadcast_to(uu, wb.shape), where=small)
+    np.negative(wb, out=wb, where=flip)
+    # Weights repeated to (T, J, 4) make the products contiguous, same-shape ufunc calls
+    # (twice as fast as broadcasting over an axis of 4).
+    result = np.repeat(wa, 4).reshape(a.shape)
+    result *= a
+    other = np.repeat(wb, 4).reshape(b.shape)
+    other *= b
+    result += other
+    result /= np.repeat(np.sqrt(np.einsum("...i,...i->...", result, result)), 4).reshape(a.shape)
+    return result
+
+
 def _sample_channel(values, modes, index, u, span, tangents, is_rotation):
     """values (F, J, n) at the intervals (T,) -> (T, J, n), mixing modes per joint."""
     last = len(values) - 1
     a, b = values[index], values[np.minimum(index + 1, last)]
     uu = u[:, None]
     if is_rotation:
-        result = quat.slerp(a, b, np.broadcast_to(uu, a.shape[:-1]))
+        result = _slerp_keys(a, b, u)
     else:
-        result = a + (b - a) * uu[..., None]
+        result = b - a  # a + (b - a) u, in place
+        result *= uu[..., None]
+        result += a
     step = modes == STEP
     if step.any():
         held = np.where((u >= 1.0)[:, None, None], b, a)

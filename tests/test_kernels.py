@@ -1,7 +1,9 @@
-"""The compiled skinning kernel against the numpy path and the textbook formula.
+"""The compiled kernels against the numpy paths and independent formulas.
 
-The reference gathers every influence's bone matrix, (V, K, 3, 4), and contracts with
-einsum: the formula as written, sharing no code with either implementation.
+Skinning: the reference gathers every influence's bone matrix, (V, K, 3, 4), and
+contracts with einsum, the formula as written, sharing no code with either
+implementation. Forward kinematics: the compiled kernel must give the numpy path's bits,
+and both the chained 4x4 products. Sampling's slerp: quat.slerp.
 """
 
 import os
@@ -13,8 +15,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from skincli import kernels, skin
+from skincli import kernels, pose, quat, sample, skin
+from skincli.rig import Skeleton
 from tests.conftest import ROOT
+from tests.helpers import random_parents, random_unit_quaternions, trs_matrix
 
 numba = pytest.importorskip("numba", reason="the compiled kernel needs numba (extra 'fast')")
 
@@ -226,3 +230,70 @@ def test_without_numba_the_numpy_path_runs():
     result = run_python(code)
     assert result.returncode == 0, result.stderr
     assert result.stdout.split() == ["False", "2.0", "2.0"]
+
+
+@given(seeds, st.integers(1, 40), st.sampled_from([(), (1,), (7,), (3, 2)]))
+@settings(max_examples=40, deadline=None)
+def test_compiled_fk_gives_the_numpy_bits_and_the_matrix_products(seed, joints, frames):
+    rng = np.random.default_rng(seed)
+    parents = random_parents(rng, joints)
+    t = rng.normal(size=tuple(frames) + (joints, 3))
+    q = random_unit_quaternions(rng, tuple(frames) + (joints,))
+    fast_t, fast_q, fast_m = compiled_fk(parents, t, q)
+    skeleton = Skeleton([f"j{i}" for i in range(joints)], parents, t.reshape(-1, joints, 3)[0],
+                        q.reshape(-1, joints, 4)[0])
+    numpy_t, numpy_q = pose.global_pose(skeleton, t, q)
+    np.testing.assert_array_equal(fast_t, numpy_t)
+    np.testing.assert_array_equal(fast_q, numpy_q)
+    np.testing.assert_array_equal(fast_m, pose.local_matrices(numpy_t, numpy_q))
+    flat_t, flat_q = t.reshape(-1, joints, 3), q.reshape(-1, joints, 4)
+    flat_m = fast_m.reshape(-1, joints, 4, 4)
+    for f in range(len(flat_t)):
+        expected = []
+        for j, p in enumerate(parents):
+            local = trs_matrix(flat_t[f, j], flat_q[f, j])
+            expected.append(local if p < 0 else expected[p] @ local)
+        np.testing.assert_allclose(flat_m[f], np.array(expected), atol=1e-10)
+
+
+def compiled_fk(parents, t, q):
+    """kernels.forward_kinematics at any size (no MIN_JOINT_FRAMES threshold)."""
+    with pytest.MonkeyPatch.context() as monkeypatch:
+        monkeypatch.setattr(kernels, "MIN_JOINT_FRAMES", 0)
+        result = kernels.forward_kinematics(parents, t, q)
+    assert result is not None
+    return result
+
+
+def test_forward_kinematics_routes_large_batches_through_the_kernel(monkeypatch):
+    rng = np.random.default_rng(15)
+    joints = 24
+    frames = kernels.MIN_JOINT_FRAMES // joints + 1
+    skeleton = Skeleton([f"j{i}" for i in range(joints)], random_parents(rng, joints),
+                        np.zeros((joints, 3)), quat.identity(joints))
+    t = rng.normal(size=(frames, joints, 3))
+    q = random_unit_quaternions(rng, (frames, joints))
+    calls = []
+    real = kernels.forward_kinematics
+    monkeypatch.setattr(kernels, "forward_kinematics", lambda *a: calls.append(1) or real(*a))
+    fast = pose.forward_kinematics(skeleton, t, q, times=np.arange(frames))
+    assert calls == [1] and fast.times is not None
+    monkeypatch.setenv("SKINCLI_NO_NUMBA", "1")
+    plain = pose.forward_kinematics(skeleton, t, q)
+    np.testing.assert_array_equal(fast.matrices, plain.matrices)
+    np.testing.assert_array_equal(fast.translations, plain.translations)
+    np.testing.assert_array_equal(fast.rotations, plain.rotations)
+
+
+def test_slerp_of_sampling_equals_quat_slerp_with_flips_and_equal_keys():
+    rng = np.random.default_rng(16)
+    a = random_unit_quaternions(rng, (300, 5))
+    b = random_unit_quaternions(rng, (300, 5))
+    b[:50] = a[:50]  # equal keys: the small-angle branch
+    b[50:100] = -a[50:100]  # the same rotation the other way round the sphere
+    b[100:150] = a[100:150] + 1e-9 * rng.normal(size=(50, 5, 4))  # nearly equal
+    b[100:150] /= np.linalg.norm(b[100:150], axis=-1, keepdims=True)
+    u = rng.uniform(size=300)
+    u[:20], u[20:40] = 0.0, 1.0
+    expected = quat.slerp(a, b, np.broadcast_to(u[:, None], (300, 5)))
+    np.testing.assert_allclose(sample._slerp_keys(a, b, u), expected, atol=1e-12)
