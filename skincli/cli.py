@@ -85,7 +85,23 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         click.echo("skincli: interrupted", err=True)
         return 130
+    except Exception as error:  # still one line: an I/O failure, or a bug in skincli
+        if debug:
+            raise
+        click.echo(_unexpected(error), err=True)
+        return 1
     return 0
+
+
+def _unexpected(error: Exception) -> str:
+    if isinstance(error, OSError) and error.strerror:  # disk full, permission, ...
+        where = f"{error.filename}: " if error.filename else ""
+        return f"skincli: error: {where}{error.strerror}"
+    if isinstance(error, MemoryError):
+        return "skincli: error: out of memory (try fewer frames or a smaller size)"
+    detail = str(error).splitlines()[0] if str(error) else ""
+    return (f"skincli: internal error: {type(error).__name__}{': ' + detail if detail else ''} "
+            "(run with --debug for the traceback)")
 
 
 if __name__ == "__main__":

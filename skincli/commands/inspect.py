@@ -6,7 +6,7 @@ import json
 
 import click
 
-from .common import load_rig, rig_options
+from .common import load_rig, report_findings, rig_options
 
 SUBJECTS = ("skeleton", "animation", "mesh", "weights")
 
@@ -29,9 +29,9 @@ def inspect_command(ctx, subject, rig, mesh, skeleton, animation_files, weights,
             raise click.BadParameter(f"{subject!r}: choose from {', '.join(SUBJECTS)}",
                                      param_hint="SUBJECT")
         subject, rig = None, subject  # `skincli inspect path/to/rig`
-    loaded = load_rig(ctx, rig, mesh, skeleton, animation_files, weights)
     if check:
-        return _print_findings(loaded, as_json)
+        return _check(ctx, rig, mesh, skeleton, animation_files, weights, as_json)
+    loaded = load_rig(ctx, rig, mesh, skeleton, animation_files, weights)
     subjects = [subject] if subject else list(SUBJECTS)
     reports = {name: diagnose.REPORTS[name](loaded) for name in subjects}
     if as_json:
@@ -45,14 +45,32 @@ def inspect_command(ctx, subject, rig, mesh, skeleton, animation_files, weights,
             click.echo(line)
 
 
-def _print_findings(rig, as_json):
-    findings = [f.as_dict() for f in rig.findings]
+def _check(ctx, rig, mesh, skeleton, animation_files, weights, as_json):
+    """Every finding about the input on stdout, errors included (then exit status 1,
+    with the error's one line on stderr too). Under --strict warnings count as errors."""
+    from .. import load
+    from ..errors import SkincliError
+
+    try:
+        loaded = load(rig, mesh=mesh, skeleton=skeleton, animations=list(animation_files),
+                      weights=weights)
+    except SkincliError as error:
+        _print_findings(error.finding.file, getattr(error, "warnings", []) + [error.finding],
+                        as_json)
+        raise
+    _print_findings(loaded.source, loaded.findings, as_json)
+    if (ctx.find_root().obj or {}).get("strict"):
+        report_findings(ctx, loaded.findings)  # raises on the first warning
+
+
+def _print_findings(source, findings, as_json):
     if as_json:
-        click.echo(json.dumps({"source": rig.source, "findings": findings}, indent=2))
+        click.echo(json.dumps({"source": source, "findings": [f.as_dict() for f in findings]},
+                              indent=2))
     elif not findings:
-        click.echo(f"{rig.source}: no problems found")
+        click.echo(f"{source}: no problems found")
     else:
-        for f in rig.findings:
+        for f in findings:
             click.echo(f"{f.severity}: {f.line()} [{f.code}]")
 
 

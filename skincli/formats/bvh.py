@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import quat
+from .. import quat, validate
 from ..errors import Findings, SkincliError
 from ..rig import Clip, Rig, Skeleton
 from .text import read_text
@@ -94,6 +94,11 @@ def read_bvh(path) -> Rig:
     path = Path(path)
     reader = _Reader(path)
     findings = Findings(str(path))
+    with validate.keep_warnings(findings):
+        return validate.check_rig(_read(path, reader, findings), findings)
+
+
+def _read(path: Path, reader: "_Reader", findings: Findings) -> Rig:
     joints, motion = _read_hierarchy(reader, findings)
     channel_count = sum(len(j.channels) for j in joints)
     frame_count, frame_time, first = _read_motion_header(reader, motion, channel_count)
@@ -337,7 +342,9 @@ def _read_frames(reader: _Reader, first: int, frame_count: int, channel_count: i
             reader.numbers(line_no, line_words)
         # numpy refused a spelling Python's float() accepts (such as 1_000): use that.
         values = np.array([float(w) for w in words], dtype=np.float64)
-    return values.reshape(frame_count, channel_count)
+    values = values.reshape(frame_count, channel_count)
+    return validate.finite(values, reader.path, lambda k: f"line {numbered[k][0]}",
+                           "channel value")
 
 
 def local_transforms(joints: list[_Joint], offsets: np.ndarray, values: np.ndarray):

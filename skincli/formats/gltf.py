@@ -42,7 +42,7 @@ from urllib.parse import unquote
 
 import numpy as np
 
-from .. import quat
+from .. import quat, validate
 from ..errors import Findings, SkincliError
 from ..rig import (CUBICSPLINE, LINEAR, ROTATION, SCALE, STEP, TRANSLATION, Clip, Mesh,
                    MeshGroup, Rig, Skeleton, Skin, vertex_normals)
@@ -94,7 +94,8 @@ def read_gltf(path) -> Rig:
     root, binary = _parse_container(path)
     doc = _Document(path, root, binary, findings)
     try:
-        return _build_rig(doc)
+        with validate.keep_warnings(findings):
+            return validate.check_rig(_build_rig(doc), findings)
     except (KeyError, TypeError, ValueError, IndexError, AttributeError, OverflowError) as error:
         # A last net for structure no explicit check foresaw: still one line, never a trace.
         raise SkincliError(f"malformed glTF ({type(error).__name__}: {error})", path,
@@ -548,11 +549,9 @@ def _node_children(doc: _Document, nodes: list[dict]):
                                 f"node {child} has more than one parent", place)
             parent_of[child] = i
         children.append([int(c) for c in kids])
-    reached = set(_reachable([i for i in range(len(nodes)) if i not in parent_of], children))
-    if len(reached) < len(nodes):
-        on_loop = min(set(range(len(nodes))) - reached)
-        raise doc.error("NODE_LOOP", "the node hierarchy has a cycle through this node",
-                        f"node {on_loop}")
+    parents = [parent_of.get(i, -1) for i in range(len(nodes))]
+    validate.parents_first(parents, [f"node{i}" for i in range(len(nodes))], doc.path,
+                           lambda i: f"node {i}", "NODE_LOOP", "node")
     return children, parent_of
 
 
@@ -643,19 +642,10 @@ def _decompose(doc: _Document, matrix: np.ndarray, place: str):
 
 
 def _unit_quaternions(doc: _Document, q: np.ndarray, place: str, code: str,
-                      tolerance: float = 1e-3) -> np.ndarray:
+                      tolerance: float = validate.QUATERNION_TOLERANCE) -> np.ndarray:
     """q (N, 4) normalized; a zero quaternion is an error, a non-unit one a warning."""
-    norms = np.linalg.norm(q, axis=-1)
-    if np.any(norms < 1e-12):
-        key = int(np.flatnonzero(norms < 1e-12)[0])
-        raise doc.error("QUATERNION_ZERO", f"zero quaternion{'' if len(q) == 1 else f' at key {key}'}"
-                        " is not a rotation", place)
-    off = np.abs(norms - 1.0) > tolerance
-    if off.any():
-        key = int(np.flatnonzero(off)[0])
-        doc.findings.warn(code, f"{int(off.sum())} rotation(s) not of unit length (first: "
-                          f"{norms[key]:.6g}); normalized", place)
-    return q / norms[:, None]
+    return validate.unit_quaternions(q, str(doc.path), doc.findings, place, code,
+                                     "key" if len(q) > 1 else "rotation", tolerance)
 
 
 # ---------------------------------------------------------------- animations
@@ -756,12 +746,9 @@ def _sampler(doc: _Document, sampler: dict, path: str, place: str):
     mode = INTERPOLATIONS[name]
     input_index = doc.reference(sampler, "input", "accessors", place)
     output_index = doc.reference(sampler, "output", "accessors", place)
-    times = doc.accessor(input_index, "input", ("SCALAR",), f"{place} input")[:, 0]
-    if np.any(np.diff(times) <= 0):
-        key = int(np.flatnonzero(np.diff(times) <= 0)[0]) + 1
-        raise doc.error("ACCESSOR_ANIMATION_INPUT_NON_INCREASING", f"key time {key} "
-                        f"({times[key]:g} s) does not come after the one before "
-                        f"({times[key - 1]:g} s)", f"accessor {input_index}")
+    times = validate.increasing_times(
+        doc.accessor(input_index, "input", ("SCALAR",), f"{place} input")[:, 0], str(doc.path),
+        f"accessor {input_index}")
     _, width = PATHS[path]
     values = doc.accessor(output_index, path, (f"VEC{width}",), f"{place} output ({path})")
     per_key = 3 if mode == CUBICSPLINE else 1
@@ -777,9 +764,9 @@ def _sampler(doc: _Document, sampler: dict, path: str, place: str):
     if path == "rotation" and mode != CUBICSPLINE:
         values = _unit_quaternions(doc, values, f"accessor {output_index}", "ACCESSOR_NON_UNIT",
                                    _rotation_tolerance(doc, output_index))
-    elif path == "rotation" and np.any(np.linalg.norm(values, axis=-1) < 1e-12):
-        raise doc.error("QUATERNION_ZERO", "zero quaternion is not a rotation",
-                        f"accessor {output_index}")
+    elif path == "rotation":  # raw spline values: normalized after sampling, never zero
+        validate.unit_quaternions(values, str(doc.path), None, f"accessor {output_index}",
+                                  what="key")
     return times, values, mode, tangents
 
 
@@ -891,12 +878,7 @@ def _inverse_binds(doc: _Document, accessor: int, count: int, place: str) -> np.
         doc.findings.warn("ACCESSOR_INVALID_IBM", "an inverse bind matrix's last row is not "
                           "(0, 0, 0, 1); it is set so", place)
         matrices[:, 3] = [0.0, 0.0, 0.0, 1.0]
-    singular = np.abs(np.linalg.det(matrices[:, :3, :3])) < 1e-12 * np.maximum(
-        np.abs(matrices[:, :3, :3]).max(axis=(1, 2)), 1e-300) ** 3
-    if singular.any():
-        raise doc.error("SKIN_IBM_SINGULAR", f"inverse bind matrix of joint "
-                        f"{int(np.flatnonzero(singular)[0])} is singular (not invertible)", place)
-    return matrices
+    return validate.inverse_bind_matrices(matrices, str(doc.path), place)
 
 
 class _MeshBuilder:
@@ -1014,34 +996,8 @@ def _influences(doc: _Document, attributes: dict, bone_count: int, where: str):
                         "differ", where)
     indices = np.concatenate(joint_sets, axis=1).astype(np.int64)
     weights = np.concatenate(weight_sets, axis=1)
-    out_of_range = indices >= bone_count
-    if np.any(out_of_range & (weights > 0)):
-        v, k = np.argwhere(out_of_range & (weights > 0))[0]
-        raise doc.error("ACCESSOR_JOINTS_INDEX_OOB", f"vertex {v} uses joint {indices[v, k]} "
-                        f"of a skin with {bone_count} joints", where)
-    indices[out_of_range] = 0  # only where the weight is 0: harmless
-    return indices.astype(np.int32), _normalized_weights(doc, weights, tolerance * indices.shape[1]
-                                                         / 4, where)
-
-
-def _normalized_weights(doc: _Document, weights: np.ndarray, tolerance: float,
-                        where: str) -> np.ndarray:
-    """Negative or all-zero rows are errors; sums off 1 by more than ``tolerance`` are
-    renormalized with a warning (every row is renormalized, as Blender does)."""
-    if np.any(weights < 0):
-        v = int(np.argwhere(weights < 0)[0, 0])
-        raise doc.error("ACCESSOR_WEIGHTS_NEGATIVE", f"vertex {v} has a negative weight", where)
-    total = weights.sum(axis=1)
-    if np.any(total <= 0):
-        v = int(np.flatnonzero(total <= 0)[0])
-        raise doc.error("ACCESSOR_WEIGHTS_ZERO", f"vertex {v}'s weights are all zero", where)
-    off = np.abs(total - 1.0) > tolerance
-    if off.any():
-        v = int(np.flatnonzero(off)[0])
-        doc.findings.warn("ACCESSOR_WEIGHTS_NON_NORMALIZED", f"{int(off.sum())} vertices' "
-                          f"weights do not sum to 1 (first: vertex {v}, sum {total[v]:.6g}); "
-                          "renormalized", where)
-    return weights / total[:, None]
+    return validate.skin_weights(indices, weights, bone_count, str(doc.path), doc.findings, where,
+                                 tolerance * indices.shape[1] / 4, unused_may_be_out_of_range=True)
 
 
 def _faces(doc: _Document, primitive: dict, vertex_count: int, where: str) -> np.ndarray:

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import quat
+from .. import quat, validate
 from ..errors import Findings, SkincliError
 from ..pose import local_matrices
 from ..rig import INTERPOLATION_NAMES, Clip, Rig, Skeleton, Skin
@@ -59,7 +59,7 @@ def read_skeleton(path, findings: Findings | None = None):
         else:
             raise lines.error(line_no, f"joint {name!r}: unknown parent {parent!r}",
                               "SKELETON_UNKNOWN_PARENT")
-    order = topological_order(np.array(parents), names, lines.path)
+    order = validate.parents_first(parents, names, lines.path, None, "SKELETON_CYCLE")
     names = [names[j] for j in order]
     remap = np.empty(len(order), np.int32)
     remap[order] = np.arange(len(order))
@@ -70,28 +70,16 @@ def read_skeleton(path, findings: Findings | None = None):
 
 
 def _inverse_bind_matrices(rows, names, where, lines: "Lines", findings) -> np.ndarray:
+    line = lambda j: f"line {where[j]}"  # noqa: E731
     translations = np.array([r[:3] for r in rows]).reshape(-1, 3)
-    rotations = np.array([r[3:7] for r in rows]).reshape(-1, 4)
-    norms = np.linalg.norm(rotations, axis=1)
-    for j in np.flatnonzero(norms < 1e-12):
-        raise lines.error(where[j], f"joint {names[j]!r}: zero quaternion", "QUATERNION_ZERO")
+    rotations = validate.unit_quaternions(np.array([r[3:7] for r in rows]).reshape(-1, 4),
+                                          lines.path, findings, line,
+                                          what="inverse bind pose rotation")
     scales = None
     if any(len(r) == 10 for r in rows):
         scales = np.array([r[7:10] if len(r) == 10 else [1.0, 1.0, 1.0] for r in rows])
-        for j in np.flatnonzero(np.any(np.abs(scales) < 1e-12, axis=1)):
-            raise lines.error(where[j], f"joint {names[j]!r}: zero scale makes the inverse "
-                              "bind matrix singular", "SKIN_IBM_SINGULAR")
-    rotations = _unit_rotations(rotations, lines, findings, "inverse bind pose")
-    return local_matrices(translations, rotations, scales)
-
-
-def _unit_rotations(rotations, lines: "Lines", findings: Findings | None, what: str):
-    """Rotations renormalized; a norm far from 1 is reported, as it hints at a typo."""
-    off = np.abs(np.linalg.norm(rotations, axis=-1) - 1.0) > 1e-3
-    if off.any() and findings is not None:
-        findings.warn("QUATERNION_NON_UNIT", f"{what}: {int(off.sum())} quaternions are not "
-                      "unit length; normalized", file=lines.path)
-    return quat.renormalize(rotations)
+    return validate.inverse_bind_matrices(local_matrices(translations, rotations, scales),
+                                          lines.path, line)
 
 
 def skeleton_from_inverse_bind(names, parents, inverse_bind) -> Skeleton:
@@ -105,24 +93,6 @@ def skeleton_from_inverse_bind(names, parents, inverse_bind) -> Skeleton:
     rotations = quat.from_matrix(linear / scales[:, None, :])
     has_scale = not np.allclose(scales, 1.0, atol=1e-9)
     return Skeleton(list(names), parents, translations, rotations, scales if has_scale else None)
-
-
-def topological_order(parents: np.ndarray, names, path) -> list[int]:
-    """Joint order with every parent before its children (depth-first, stable).
-    A cycle is an error naming one joint on it."""
-    children = {j: [] for j in range(-1, len(parents))}
-    for j, p in enumerate(parents):
-        children[int(p)].append(j)
-    order, stack = [], list(reversed(children[-1]))
-    while stack:
-        j = stack.pop()
-        order.append(j)
-        stack.extend(reversed(children[j]))
-    if len(order) < len(parents):
-        on_cycle = min(set(range(len(parents))) - set(order))
-        raise SkincliError(f"joint {names[on_cycle]!r}: its parents form a cycle", path,
-                           code="SKELETON_CYCLE")
-    return order
 
 
 def write_skeleton(path, skeleton: Skeleton, inverse_bind: np.ndarray) -> None:
@@ -164,13 +134,23 @@ def _read_clip(lines: "Lines", skeleton: Skeleton, findings: Findings | None) ->
         raise lines.error(lines.line_no, f"unknown interpolation {mode!r} (linear or step)",
                           "ANIMATION_SAMPLER_INVALID_INTERPOLATION")
     J = skeleton.joint_count
+    if frames < 1:
+        raise lines.error(lines.line_no, f"clip {name!r} has no frames", "ANIMATION_EMPTY")
+    left = len(lines.rows) - lines.position
+    if frames * (J + 1) > left:  # before allocating: a count the file cannot hold
+        raise lines.error(lines.line_no, f"clip {name!r}: {frames} frames of {J} joints need "
+                          f"{frames * (J + 1)} lines, the file has {left} more", "FILE_TRUNCATED")
     values = np.empty((frames, J, 7))
+    line_numbers = np.empty((frames, J), np.int64)
     for f in range(frames):
         line_no, fields = lines.next_fields(f"clip {name!r} frame {f}")
         if fields != ["frame", str(f)]:
             raise lines.error(line_no, f"clip {name!r}: expected 'frame {f}'", "ANIMATION_SYNTAX")
         for j, joint in enumerate(skeleton.names):
             line_no, fields = lines.next_fields(f"clip {name!r} frame {f} joint {joint!r}")
+            if fields[0] == "frame" or fields[0] == "clip":
+                raise lines.error(line_no, f"clip {name!r} frame {f} lists {j} joints, the "
+                                  f"skeleton has {J}", "ANIMATION_JOINT_COUNT_MISMATCH")
             if fields[0] != joint:
                 raise lines.error(line_no, f"clip {name!r} frame {f}: expected joint {joint!r}, "
                                   f"found {fields[0]!r} (joints in skeleton order)",
@@ -179,9 +159,14 @@ def _read_clip(lines: "Lines", skeleton: Skeleton, findings: Findings | None) ->
                 raise lines.error(line_no, f"joint {joint!r}: expected 7 numbers "
                                   "(tx ty tz qx qy qz qw)", "ANIMATION_SYNTAX")
             values[f, j] = lines.floats(line_no, fields[1:])
-            if np.linalg.norm(values[f, j, 3:]) < 1e-12:
-                raise lines.error(line_no, f"joint {joint!r}: zero quaternion", "QUATERNION_ZERO")
-    rotations = _unit_rotations(values[..., 3:], lines, findings, f"clip {name!r}")
+            line_numbers[f, j] = line_no
+    if not lines.at_end() and lines.rows[lines.position][1][0] in skeleton.names:
+        line_no, fields = lines.rows[lines.position]
+        raise lines.error(line_no, f"clip {name!r} frame {frames - 1}: joint {fields[0]!r} "
+                          f"after the skeleton's {J} joints", "ANIMATION_JOINT_COUNT_MISMATCH")
+    rotations = validate.unit_quaternions(values[..., 3:], lines.path, findings,
+                                          lambda k: f"line {line_numbers.flat[k]}",
+                                          what=f"clip {name!r} rotation")
     interpolation = np.full((J, 3), INTERPOLATION_NAMES[mode], np.uint8)
     return Clip(name, np.arange(frames) / fps, values[..., :3].copy(), rotations, None, fps,
                 interpolation)
@@ -211,39 +196,14 @@ def read_weights(path, joint_count: int, findings: Findings | None = None):
     lines = Lines.open(path, WEIGHTS_VERSION)
     vertices = lines.header_int("vertices", MAX_VERTICES)
     influences = lines.header_int("influences", MAX_INFLUENCES)
-    first_line = lines.line_no + 1
+    if vertices < 1 or influences < 1:
+        raise lines.error(lines.line_no, "vertices and influences must be at least 1",
+                          "FILE_SYNTAX")
+    start = lines.position
     table = lines.number_table(vertices, 2 * influences, "vertex")
-    indices_f, weights = table[:, 0::2], table[:, 1::2]
-    bad = (indices_f != np.round(indices_f)) | (indices_f < 0) | (indices_f >= joint_count)
-    if bad.any():
-        v = int(np.argwhere(bad)[0, 0])
-        raise lines.error(first_line + v, f"vertex {v}: joint index "
-                          f"{indices_f[bad][0]:g} out of range 0..{joint_count - 1}",
-                          "ACCESSOR_JOINTS_INDEX_OOB")
-    return check_weights(indices_f.astype(np.int32), weights, lines.path, findings,
-                         place=lambda v: f"{first_line + v}: vertex {v}")
-
-
-def check_weights(indices, weights, path, findings: Findings | None, place):
-    """Negative or all-zero rows are errors; rows that do not sum to 1 are renormalized
-    with a warning. ``place(v)`` names vertex v in the file."""
-    if not np.all(np.isfinite(weights)):
-        v = int(np.argwhere(~np.isfinite(weights))[0, 0])
-        raise SkincliError("weight is not a finite number", path, place(v), "ACCESSOR_NON_FINITE")
-    if np.any(weights < 0):
-        v = int(np.argwhere(weights < 0)[0, 0])
-        raise SkincliError("negative weight", path, place(v), "ACCESSOR_WEIGHTS_NEGATIVE")
-    total = weights.sum(axis=1)
-    if np.any(total <= 0):
-        v = int(np.flatnonzero(total <= 0)[0])
-        raise SkincliError("all weights are zero", path, place(v), "ACCESSOR_WEIGHTS_ZERO")
-    off = np.abs(total - 1.0) > 2e-3
-    if off.any() and findings is not None:
-        v = int(np.flatnonzero(off)[0])
-        findings.warn("ACCESSOR_WEIGHTS_NON_NORMALIZED",
-                      f"{int(off.sum())} vertices' weights do not sum to 1 (first: sum "
-                      f"{total[v]:.6g}); renormalized", place(v), file=path)
-    return indices, weights / total[:, None]
+    line_of = [number for number, _ in lines.rows[start:start + vertices]]
+    return validate.skin_weights(table[:, 0::2], table[:, 1::2], joint_count, lines.path,
+                                 findings, place=lambda v: f"{line_of[v]}: vertex {v}")
 
 
 def write_weights(path, skin: Skin) -> None:
@@ -285,26 +245,30 @@ def load_rig(folder=None, *, mesh=None, skeleton=None, animations=(), weights=No
     if skeleton_path is None:
         raise SkincliError("a skeleton file (.skel) is needed", folder, code="RIG_INCOMPLETE")
     findings = Findings()
-    skel, inverse_bind = read_skeleton(skeleton_path, findings)
-    clips = []
-    for anim_path in (list(animations) or files["animations"]):
-        clips += read_animations(anim_path, skel, findings)
-    mesh_path = mesh or files.get("mesh")
-    weights_path = weights or files.get("weights")
-    rig_mesh = rig_skin = None
-    if mesh_path is not None:
-        rig_mesh = read_obj(mesh_path)
-    if weights_path is not None:
-        if rig_mesh is None:
-            raise SkincliError("weights given without a mesh (.obj)", weights_path, code="RIG_INCOMPLETE")
-        indices, w = read_weights(weights_path, skel.joint_count, findings)
-        if len(indices) != rig_mesh.vertex_count:
-            raise SkincliError(f"{len(indices)} vertices' weights for a mesh of "
-                               f"{rig_mesh.vertex_count} vertices ({Path(mesh_path).name})",
-                               weights_path, code="SKIN_VERTEX_COUNT_MISMATCH")
-        rig_skin = Skin(indices, w, np.arange(skel.joint_count, dtype=np.int32), inverse_bind)
-    name = Path(folder).name if folder is not None else Path(skeleton_path).stem
-    return Rig(skel, clips, rig_mesh, rig_skin, name, str(folder or skeleton_path), findings.items)
+    with validate.keep_warnings(findings):
+        skel, inverse_bind = read_skeleton(skeleton_path, findings)
+        clips = []
+        for anim_path in (list(animations) or files["animations"]):
+            clips += read_animations(anim_path, skel, findings)
+        mesh_path = mesh or files.get("mesh")
+        weights_path = weights or files.get("weights")
+        rig_mesh = rig_skin = None
+        if mesh_path is not None:
+            rig_mesh = read_obj(mesh_path)
+        if weights_path is not None:
+            if rig_mesh is None:
+                raise SkincliError("weights given without a mesh (.obj)", weights_path,
+                                   code="RIG_INCOMPLETE")
+            indices, w = read_weights(weights_path, skel.joint_count, findings)
+            if len(indices) != rig_mesh.vertex_count:
+                raise SkincliError(f"{len(indices)} vertices' weights for a mesh of "
+                                   f"{rig_mesh.vertex_count} vertices ({Path(mesh_path).name})",
+                                   weights_path, code="SKIN_VERTEX_COUNT_MISMATCH")
+            rig_skin = Skin(indices, w, np.arange(skel.joint_count, dtype=np.int32), inverse_bind)
+        name = Path(folder).name if folder is not None else Path(skeleton_path).stem
+        rig = Rig(skel, clips, rig_mesh, rig_skin, name, str(folder or skeleton_path),
+                  findings.items)
+        return validate.check_rig(rig, findings)
 
 
 def save_rig(rig: Rig, folder, name: str | None = None) -> None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import validate
 from ..errors import SkincliError
 from ..rig import Mesh, vertex_normals
 from .text import atomic_write_text, read_text
@@ -19,16 +20,19 @@ MAX_ELEMENTS = 2**27
 def read_obj(path) -> Mesh:
     text = read_text(path)
     positions, normals, faces, face_normals = [], [], [], []
+    vertex_lines, face_lines = [], []
     for line_no, raw in enumerate(text.splitlines(), start=1):
         fields = raw.split("#", 1)[0].split()
         if not fields:
             continue
         kind = fields[0]
         try:
-            if kind == "v":
-                positions.append([float(x) for x in fields[1:4]])
-            elif kind == "vn":
-                normals.append([float(x) for x in fields[1:4]])
+            if kind in ("v", "vn"):
+                if len(fields) < 4:
+                    raise ValueError("fewer than 3 numbers")
+                (positions if kind == "v" else normals).append([float(x) for x in fields[1:4]])
+                if kind == "v":
+                    vertex_lines.append(line_no)
             elif kind == "f":
                 corners = [c.split("/") for c in fields[1:]]
                 if len(corners) < 3:
@@ -39,6 +43,7 @@ def read_obj(path) -> Mesh:
                 for i in range(1, len(v) - 1):
                     faces.append((v[0], v[i], v[i + 1]))
                     face_normals.append((n[0], n[i], n[i + 1]))
+                    face_lines.append(line_no)
         except (ValueError, IndexError):
             raise SkincliError(f"malformed {kind!r} line", path, f"line {line_no}",
                                "MESH_SYNTAX") from None
@@ -47,14 +52,13 @@ def read_obj(path) -> Mesh:
                                "FILE_SIZE_LIMIT")
     if not positions or not faces:
         raise SkincliError("no vertices or no faces", path, code="MESH_EMPTY")
-    vertices = np.array(positions, dtype=np.float64)
+    vertices = validate.finite(np.array(positions, dtype=np.float64), path,
+                               lambda v: f"line {vertex_lines[v]}", "vertex position")
     faces = np.array(faces, dtype=np.int64)
     if faces.min() < 0 or faces.max() >= len(vertices):
         bad = int(np.argwhere((faces < 0) | (faces >= len(vertices)))[0, 0])
-        raise SkincliError(f"face {bad} uses a vertex that does not exist", path,
-                           code="MESH_INDEX_OOB")
-    if not np.all(np.isfinite(vertices)):
-        raise SkincliError("NaN or infinite vertex position", path, code="ACCESSOR_NON_FINITE")
+        raise SkincliError(f"face uses a vertex that does not exist (the file has "
+                           f"{len(vertices)})", path, f"line {face_lines[bad]}", "MESH_INDEX_OOB")
     return Mesh(vertices, faces.astype(np.int32), _normals(vertices, faces, normals, face_normals))
 
 
@@ -73,7 +77,7 @@ def _normals(vertices, faces, normals, face_normals):
         if consistent and per_vertex.min() >= 0 and face_normals.max() < len(normals):
             n = np.array(normals, dtype=np.float64)[per_vertex]
             length = np.linalg.norm(n, axis=1, keepdims=True)
-            if np.all(length > 0):
+            if np.all(np.isfinite(n)) and np.all(length > 0):
                 # Unit normals keep their exact bits, so a written mesh reads back equal.
                 return np.where(np.abs(length - 1.0) > 1e-12, n / length, n)
     return vertex_normals(vertices, faces.astype(np.int32))

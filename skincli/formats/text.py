@@ -100,7 +100,8 @@ class Lines:
         return value
 
     def header_float(self, key: str) -> float:
-        return self.floats(self.line_no + 1, [self.header_word(key)])[0]
+        word = self.header_word(key)
+        return self.floats(self.line_no, [word])[0]
 
     def floats(self, line_no: int, words: list[str]) -> list[float]:
         try:
