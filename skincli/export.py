@@ -28,7 +28,6 @@ from pathlib import Path
 import numpy as np
 
 from .errors import SkincliError
-from .formats.text import atomic_write_bytes
 from .rig import Rig
 
 FORMATS = (".npz", ".obj", ".ply", ".glb")
@@ -166,13 +165,34 @@ def check_writable(paths: list[Path]) -> None:
             raise SkincliError("folder is not writable", existing, code="OUTPUT_UNWRITABLE")
 
 
-def make_folders(paths: list[Path]) -> None:
+def make_folders(paths: list[Path]) -> list[Path]:
+    """Create the folders of ``paths``; -> the folders created, deepest first."""
+    created = []
     for folder in dict.fromkeys(path.parent for path in paths):
+        missing = [f for f in [folder, *folder.parents] if not f.exists()]
         try:
             folder.mkdir(parents=True, exist_ok=True)
         except OSError as error:
             raise SkincliError(f"cannot create folder: {error.strerror}", folder,
                                code="OUTPUT_UNWRITABLE") from None
+        created += missing
+    return created
+
+
+@contextmanager
+def output_folders(paths: list[Path]):
+    """Create the folders of ``paths`` for the block; if it raises (or on Ctrl-C), the
+    folders it created are removed again when they are still empty."""
+    created = make_folders(paths)
+    try:
+        yield
+    except BaseException:
+        for folder in created:
+            try:
+                folder.rmdir()
+            except OSError:
+                pass  # not empty: something else is in it now
+        raise
 
 
 # ---------------------------------------------------------------- writers
@@ -208,22 +228,56 @@ def _write_npy(archive: zipfile.ZipFile, name: str, array: np.ndarray) -> None:
         np.lib.format.write_array(entry, np.asarray(array), allow_pickle=False)
 
 
+def _temporary_beside(path: Path) -> tuple[int, Path]:
+    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
+    return handle, Path(temporary)
+
+
+def _publish(temporary: Path, path: Path) -> None:
+    mask = os.umask(0)
+    os.umask(mask)
+    os.chmod(temporary, 0o666 & ~mask)  # mkstemp makes 0600; match a plain open()
+    os.replace(temporary, path)
+
+
+@contextmanager
+def staged_files():
+    """``write(path, data)`` for the block: each file goes to a temporary name beside its
+    path, and all are renamed into place when the block ends; if it raises (or on
+    Ctrl-C) every temporary is removed, so a sequence is never left half-written and
+    files of the same names stay as they were."""
+    staged: list[tuple[Path, Path]] = []
+
+    def write(path, data: bytes) -> None:
+        path = Path(path)
+        handle, temporary = _temporary_beside(path)
+        staged.append((temporary, path))  # before writing: cleanup covers it from here
+        with os.fdopen(handle, "wb") as stream:
+            stream.write(data)
+
+    try:
+        yield write
+        for temporary, path in staged:
+            _publish(temporary, path)
+    except BaseException:
+        for temporary, _ in staged:
+            temporary.unlink(missing_ok=True)
+        raise
+
+
 @contextmanager
 def atomic_stream(path):
     """A binary stream into a temporary file beside ``path``, renamed to ``path`` when
     the block ends and removed if it raises (or on Ctrl-C): as atomic_write_bytes, for
     outputs too large to build in memory first."""
     path = Path(path)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
+    handle, temporary = _temporary_beside(path)
     try:
         with os.fdopen(handle, "wb") as stream:
             yield stream
-        mask = os.umask(0)
-        os.umask(mask)
-        os.chmod(temporary, 0o666 & ~mask)  # mkstemp makes 0600; match a plain open()
-        os.replace(temporary, path)
+        _publish(temporary, path)
     except BaseException:
-        Path(temporary).unlink(missing_ok=True)
+        temporary.unlink(missing_ok=True)
         raise
 
 
@@ -277,22 +331,23 @@ def ply_bytes(positions: np.ndarray, normals: np.ndarray | None, triangles: np.n
 def write_frame_files(rig: Rig, times, paths: list[Path], animation=0, method: str = "lbs",
                       max_influences: int | None = None, interpolation: str | None = None,
                       loop: bool = False, advance: Callable[[int], None] | None = None) -> None:
-    """One OBJ or PLY file per time (the format from each path's extension)."""
+    """One OBJ or PLY file per time (the format from each path's extension), all renamed
+    into place once the last is written (see :func:`staged_files`)."""
     encode = {".obj": obj_bytes, ".ply": ply_bytes}
     times = np.atleast_1d(np.asarray(times, dtype=np.float64))
     triangles, lines = faces(rig), bones(rig)
-    for start, positions, normals, _ in deformed_chunks(rig, times, animation, method,
-                                                        max_influences, interpolation, loop):
-        for offset in range(len(positions)):
-            index = start + offset
-            path = paths[index]
-            comment = f"skincli export: frame {index}, t = {float(times[index])!r} s"
-            data = encode[path.suffix.lower()](positions[offset],
-                                               None if normals is None else normals[offset],
-                                               triangles, lines, comment)
-            atomic_write_bytes(path, data)
-            if advance:
-                advance(1)
+    with staged_files() as write:
+        for start, positions, normals, _ in deformed_chunks(rig, times, animation, method,
+                                                            max_influences, interpolation, loop):
+            for offset in range(len(positions)):
+                index = start + offset
+                path = paths[index]
+                comment = f"skincli export: frame {index}, t = {float(times[index])!r} s"
+                write(path, encode[path.suffix.lower()](
+                    positions[offset], None if normals is None else normals[offset],
+                    triangles, lines, comment))
+                if advance:
+                    advance(1)
 
 
 def write_glb_file(rig: Rig, path) -> None:

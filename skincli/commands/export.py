@@ -56,8 +56,8 @@ def export_command(ctx, rig, mesh, skeleton, animation_files, weights, animation
             note("skincli: note: a .glb holds every clip whole; --times/--frames are ignored",
                  quiet)
         paths = export.output_paths(output, 1)
-        export.make_folders(paths)
-        export.write_glb_file(loaded, paths[0])
+        with export.output_folders(paths):
+            export.write_glb_file(loaded, paths[0])
         note(f"wrote {paths[0]}", quiet)
         return
     if explicit is not None:
@@ -67,15 +67,17 @@ def export_command(ctx, rig, mesh, skeleton, animation_files, weights, animation
         _, times = requested_times(loaded, animation, frames, fps, speed, loop)
     paths = export.output_paths(output, len(times))
     export.check_writable(paths)
-    export.make_folders(paths)
     progress = Progress(len(times), "frames", quiet or len(times) < PROGRESS_FROM_FRAMES)
     options = dict(animation=animation, method=skinning, max_influences=max_influences,
                    interpolation=interp, loop=loop, advance=progress.advance)
-    if kind == ".npz":
-        export.write_npz(paths[0], loaded, times, **options)
-    else:
-        export.write_frame_files(loaded, times, paths, **options)
-    progress.close()
+    try:
+        with export.output_folders(paths):
+            if kind == ".npz":
+                export.write_npz(paths[0], loaded, times, **options)
+            else:
+                export.write_frame_files(loaded, times, paths, **options)
+    finally:
+        progress.close()  # ends a redrawn line, so an error message starts a line of its own
     shown = str(paths[0]) if len(paths) == 1 else f"{len(paths)} files, {paths[0]} .. {paths[-1]}"
     note(f"wrote {shown}", quiet)
 
