@@ -10,13 +10,17 @@ import click
 from ..errors import SkincliError
 
 
-def rig_options(command):
-    """RIG argument plus --mesh/--skeleton/--animation-file/--weights for native parts."""
+def rig_options(command=None, *, skeleton_option: str = "--skeleton"):
+    """RIG argument plus --mesh/--skeleton/--animation-file/--weights for native parts.
+    ``@rig_options(skeleton_option="--skeleton-file")`` renames the skeleton part's
+    option for commands whose --skeleton means something else (render: draw it)."""
+    if command is None:
+        return functools.partial(rig_options, skeleton_option=skeleton_option)
     decorators = [
         click.argument("rig", required=False, type=click.Path(dir_okay=True)),
         click.option("--mesh", type=click.Path(exists=True, dir_okay=False),
                      help="Native rig part: the OBJ mesh."),
-        click.option("--skeleton", type=click.Path(exists=True, dir_okay=False),
+        click.option(skeleton_option, "skeleton", type=click.Path(exists=True, dir_okay=False),
                      help="Native rig part: the .skel skeleton."),
         click.option("--animation-file", "animation_files", multiple=True,
                      type=click.Path(exists=True, dir_okay=False),

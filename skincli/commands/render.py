@@ -1,0 +1,170 @@
+"""``skincli render [RIG] -o OUT``: a clip rendered offscreen into an MP4, a GIF, PNG
+frames or one PNG. The look options (view, size, floor, background, backend) and the
+render-to-file loop are shared with ``skincli weights``."""
+
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+
+import click
+
+from .common import clip_options, is_quiet, load_rig, requested_times, rig_options, skinning_options
+
+VIEW_NAMES = ("three-quarter", "front", "side", "top")
+
+
+def look_options(command):
+    """--size, --camera, --azimuth, --elevation, --distance, --orbit, --background,
+    --floor, --backend, --antialias."""
+    decorators = [
+        click.option("--size", default="640x480", show_default=True, metavar="WxH",
+                     callback=_parse_size, help="Picture size in pixels."),
+        click.option("--camera", "view_name", type=click.Choice(VIEW_NAMES), default="three-quarter",
+                     show_default=True, help="Named view (the character faces +Z, Y is up)."),
+        click.option("--azimuth", type=float, metavar="DEG",
+                     help="Degrees around the vertical from the front (90: the left side)."),
+        click.option("--elevation", type=float, metavar="DEG", help="Degrees above the horizon."),
+        click.option("--distance", type=float, metavar="D",
+                     help="Camera distance in the rig's units (default: fit the whole clip)."),
+        click.option("--orbit", is_flag=True, help="Turn the camera once around the rig over the clip."),
+        click.option("--background", default="#eceef0", show_default=True, metavar="COLOR",
+                     callback=_parse_color, help="Colour name or #rrggbb."),
+        click.option("--floor", type=click.Choice(["shadow", "grid", "none"]), default="shadow",
+                     show_default=True,
+                     help="A soft ground shadow, a grid floor with the shadow, or nothing."),
+        click.option("--backend", type=click.Choice(["auto", "osmesa", "egl"]), default="auto",
+                     show_default=True, help="OpenGL: EGL on a GPU, OSMesa (software) otherwise."),
+        click.option("--antialias/--no-antialias", default=True, show_default=True,
+                     help="4x multisampling (smooth edges; costs about 1.5-2x render time in software)."),
+    ]
+    return functools.reduce(lambda f, d: d(f), reversed(decorators), command)
+
+
+def _parse_size(ctx, param, value):
+    try:
+        width, height = (int(part) for part in value.lower().split("x"))
+    except ValueError:
+        raise click.BadParameter(f"{value!r}: expected WIDTHxHEIGHT such as 640x480") from None
+    if not (16 <= width <= 8192 and 16 <= height <= 8192):
+        raise click.BadParameter(f"{value!r}: each side must be 16..8192 pixels")
+    return width, height
+
+
+def _parse_color(ctx, param, value):
+    from PIL import ImageColor
+
+    try:
+        return tuple(c / 255.0 for c in ImageColor.getrgb(value)[:3])
+    except ValueError:
+        raise click.BadParameter(f"{value!r}: expected a colour name or #rrggbb") from None
+
+
+def view_of(view_name, azimuth, elevation, distance, orbit):
+    from ..camera import View
+
+    if distance is not None and distance <= 0:
+        raise click.BadParameter("must be positive", param_hint="--distance")
+    return View.named(view_name, azimuth, elevation, distance, orbit)
+
+
+def default_output(rig, suffix: str) -> str:
+    """``<rig name><suffix>`` in the current folder; the bundled rig is the cat."""
+    name = "cat" if rig is None else Path(str(rig).rstrip("/")).stem or "render"
+    return name + suffix
+
+
+def check_output(output: str) -> None:
+    """Refuse an unusable output name before anything is loaded or rendered."""
+    from ..write import output_kind
+
+    if not str(output).lower().endswith(".png"):  # .png's check needs the frame count
+        output_kind(output, 2)
+
+
+def write_frames(ctx, rig, plan, output: str, fps: float) -> None:
+    """Render ``plan`` into ``output`` with a progress bar; print where it went."""
+    import contextlib
+
+    from ..progress import Progress, note
+    from ..render import render_frames
+    from ..write import open_writer
+
+    quiet = is_quiet(ctx)
+    count = len(plan)
+    writer = open_writer(output, fps, count)  # bad output names fail before rendering
+    progress = Progress(count, "frames", quiet or count < 2)
+    with writer, contextlib.closing(render_frames(rig, plan)) as frames:
+        for image in frames:
+            writer.write(image)
+            progress.advance()
+    progress.close()
+    width, height = plan.options.size
+    target = getattr(writer, "first_file", None)
+    where = output if target is None else f"{writer.folder}/ ({count} files, {target.name} ...)"
+    note(f"wrote {where}: {count} frame{'s' * (count != 1)}, {width}x{height}"
+         + (f", {fps:g} fps" if count > 1 else ""), quiet)
+
+
+def look_settings(size, view, background, floor, backend, antialias) -> dict:
+    return dict(size=size, view=view, background=background, floor=floor, backend=backend,
+                antialias=antialias)
+
+
+def clip_times(loaded, animation, frames, fps, speed, loop, needs_clip: bool):
+    """(times, output fps). A rig without clips shows its bind pose as one frame."""
+    import numpy as np
+
+    if not needs_clip and not loaded.animations:
+        if frames is not None:
+            raise click.UsageError("the rig has no animations: --frames needs a clip")
+        return np.zeros(1), fps or 30.0
+    clip, times = requested_times(loaded, animation, frames, fps, speed, loop)
+    return times, fps or clip.fps
+
+
+@click.command("render")
+@rig_options(skeleton_option="--skeleton-file")
+@clip_options
+@click.option("--mode", type=click.Choice(["skin", "bind", "skeleton", "weights"]), default="skin",
+              show_default=True, help="skin: the animated mesh; bind: the rest mesh; skeleton: "
+              "the bones alone; weights: each vertex coloured by its strongest joint.")
+@click.option("--skeleton", "show_skeleton", is_flag=True,
+              help="Draw the skeleton over the mesh (seen through it).")
+@skinning_options
+@look_options
+@click.option("-o", "--output", metavar="OUT",
+              help="OUT.mp4, OUT.gif, a frames/%04d.png pattern, a folder, or one .png for one "
+              "frame. Default: <rig>.mp4 here (cat.mp4 for the bundled cat).")
+@click.pass_context
+def render_command(ctx, rig, mesh, skeleton, animation_files, weights, animation, frames, fps,
+                   speed, interp, loop, mode, show_skeleton, skinning, max_influences, size,
+                   view_name, azimuth, elevation, distance, orbit, background, floor, backend,
+                   antialias, output):
+    """Render a clip offscreen to video or images.
+
+    \b
+    Examples:
+      skincli render                          # the bundled cat's walk -> cat.mp4
+      skincli render fox.glb -a Run --skeleton -o run.gif
+      skincli render --frames 12 --camera side -o pose.png
+      skincli render --orbit --fps 60 --floor grid -o turntable.mp4
+
+    The camera is fitted once to every requested frame, so nothing leaves the picture.
+    Native rig parts: --mesh, --skeleton-file, --animation-file, --weights.
+    """
+    from ..render import RenderOptions, dominant_colors, plan_render
+
+    output = output or default_output(rig, ".mp4")
+    check_output(output)
+    view = view_of(view_name, azimuth, elevation, distance, orbit)
+    loaded = load_rig(ctx, rig, mesh, skeleton, animation_files, weights)
+    times, rate = clip_times(loaded, animation, frames, fps, speed, loop, needs_clip=mode != "bind")
+    options = RenderOptions(
+        mode="skin" if mode == "weights" else mode, skeleton=show_skeleton,
+        skinning=skinning, max_influences=max_influences, animation=animation,
+        interpolation=interp, loop=loop,
+        **look_settings(size, view, background, floor, backend, antialias))
+    if mode == "weights":
+        options.vertex_colors = dominant_colors(loaded, max_influences)
+    write_frames(ctx, loaded, plan_render(loaded, times, options), output, rate)

@@ -1,0 +1,263 @@
+"""Frame writers, chosen by the output path:
+
+    cat.mp4            H.264 video, yuv420p (plays in browsers), even dimensions
+    cat.gif            animated GIF, looping
+    frames/%04d.png    one PNG per frame; a folder (``frames/``) means frames/%04d.png
+    pose.png           a single PNG, when exactly one frame is asked for
+
+Frames stream in one at a time (``write``) and everything goes to a temporary file or
+folder beside the target, renamed into place only when the last frame is in: an error
+or Ctrl-C part way leaves no partial output, and an existing file stays untouched until
+then. Frame files count from 0.
+
+    with open_writer("cat.mp4", fps=30, frame_count=len(times)) as writer:
+        for image in frames:             # (H, W, 3) uint8
+            writer.write(image)
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import re
+import secrets
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from .errors import SkincliError
+
+VIDEO_SUFFIXES = (".mp4",)
+PATTERN = re.compile(r"%0?\d*d")
+
+
+def output_kind(path, frame_count: int) -> str:
+    """mp4, gif, sequence or png for ``path``; bad combinations are errors, raised
+    before any rendering starts."""
+    text = str(path)
+    suffix = Path(text).suffix.lower()
+    if PATTERN.search(Path(text).name):
+        if len(PATTERN.findall(Path(text).name)) != 1 or suffix != ".png":
+            raise SkincliError("a frame pattern needs one %d placeholder and .png, "
+                               "like frames/%04d.png", text, code="OUTPUT_FORMAT")
+        return "sequence"
+    if text.endswith(("/", os.sep)) or Path(text).is_dir() or suffix == "":
+        return "sequence"
+    if suffix in VIDEO_SUFFIXES:
+        return "mp4"
+    if suffix == ".gif":
+        return "gif"
+    if suffix == ".png":
+        if frame_count != 1:
+            raise SkincliError(f"{frame_count} frames do not fit one .png: name a pattern "
+                               "(frames/%04d.png), a folder, a .gif or an .mp4, or pick one "
+                               "frame with --frames N", text, code="OUTPUT_FORMAT")
+        return "png"
+    raise SkincliError(f"unknown output type {suffix!r}: use .mp4, .gif, .png, "
+                       "a frames/%04d.png pattern or a folder", text, code="OUTPUT_FORMAT")
+
+
+def open_writer(path, fps: float, frame_count: int) -> "FrameWriter":
+    kind = output_kind(path, frame_count)
+    writer = {"mp4": Mp4Writer, "gif": GifWriter, "sequence": SequenceWriter,
+              "png": PngWriter}[kind]
+    return writer(path, fps, frame_count)
+
+
+def _temporary_name(target: Path, suffix: str = "") -> Path:
+    """A hidden name beside ``target`` that no other run picks."""
+    return target.parent / f".{target.name}.{secrets.token_hex(4)}.partial{suffix}"
+
+
+def _make_parent(target: Path) -> None:
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise SkincliError(f"cannot create the output folder: {error.strerror}", target.parent,
+                           code="OUTPUT_UNWRITABLE") from None
+
+
+class FrameWriter:
+    """Frames in, one output out. Use as a context manager: leaving the block normally
+    renames the output into place (``commit``), leaving it by an exception removes the
+    temporary output (``abort``)."""
+
+    def __init__(self, path, fps: float, frame_count: int):
+        self.target = Path(path)
+        self.fps = float(fps)
+        self.frame_count = frame_count
+        self.written = 0
+        self.size: tuple[int, int] | None = None  # (W, H) of the first frame
+
+    def write(self, frame: np.ndarray) -> None:
+        frame = np.asarray(frame)
+        if frame.dtype != np.uint8 or frame.ndim != 3 or frame.shape[2] != 3:
+            raise ValueError(f"frames must be (H, W, 3) uint8, got {frame.shape} {frame.dtype}")
+        size = (frame.shape[1], frame.shape[0])
+        if self.size is None:
+            self.size = size
+            self._start()
+        elif size != self.size:
+            raise ValueError(f"frame {self.written} is {size}, the first was {self.size}")
+        self._write(frame)
+        self.written += 1
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, error, trace):
+        if kind is None:
+            self.commit()
+        else:
+            self.abort()
+        return False
+
+    # Subclasses: _start (first frame's size known), _write, commit, abort.
+    def _start(self) -> None:
+        pass
+
+
+class Mp4Writer(FrameWriter):
+    """H.264 through imageio-ffmpeg's ffmpeg, which encodes in its own process while
+    frames render. yuv420p halves the chroma resolution, so odd sizes are padded by one
+    pixel (the edge repeated)."""
+
+    def __init__(self, path, fps, frame_count):
+        super().__init__(path, fps, frame_count)
+        self.temporary = _temporary_name(self.target, self.target.suffix)
+        self._encoder = None
+
+    def _start(self) -> None:
+        import imageio_ffmpeg
+
+        _make_parent(self.target)
+        width, height = (n + n % 2 for n in self.size)
+        self._encoder = imageio_ffmpeg.write_frames(
+            str(self.temporary), (width, height), fps=self.fps, codec="libx264",
+            pix_fmt_in="rgb24", pix_fmt_out="yuv420p", quality=None, macro_block_size=1,
+            ffmpeg_log_level="error",
+            output_params=["-crf", "18", "-preset", "fast", "-movflags", "+faststart"])
+        self._encoder.send(None)
+
+    def _write(self, frame) -> None:
+        pad = ((0, frame.shape[0] % 2), (0, frame.shape[1] % 2), (0, 0))
+        if any(p[1] for p in pad):
+            frame = np.pad(frame, pad, mode="edge")
+        self._encoder.send(np.ascontiguousarray(frame))
+
+    def commit(self) -> None:
+        if self._encoder is None:
+            raise SkincliError("no frames to write", self.target, code="OUTPUT_EMPTY")
+        self._encoder.close()  # waits for ffmpeg to finish the file
+        self._encoder = None
+        os.replace(self.temporary, self.target)
+
+    def abort(self) -> None:
+        if self._encoder is not None:
+            try:
+                self._encoder.close()
+            except BaseException:  # ffmpeg may already be gone (Ctrl-C reaches it too)
+                pass
+            self._encoder = None
+        self.temporary.unlink(missing_ok=True)
+
+
+class GifWriter(FrameWriter):
+    """Animated GIF with Pillow. Each frame is reduced to its own 256-colour palette as
+    it arrives (1 byte a pixel kept until the end: Pillow writes a GIF in one go)."""
+
+    def __init__(self, path, fps, frame_count):
+        super().__init__(path, fps, frame_count)
+        self._frames = []
+
+    def _write(self, frame) -> None:
+        from PIL import Image
+
+        self._frames.append(Image.fromarray(frame).quantize(
+            colors=256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE))
+
+    def commit(self) -> None:
+        if not self._frames:
+            raise SkincliError("no frames to write", self.target, code="OUTPUT_EMPTY")
+        buffer = io.BytesIO()
+        first, *rest = self._frames
+        # GIF delays are in hundredths of a second.
+        first.save(buffer, format="GIF", save_all=True, append_images=rest, loop=0,
+                   duration=max(2, round(100 / self.fps)) * 10, optimize=False, disposal=1)
+        from .formats.text import atomic_write_bytes
+
+        _make_parent(self.target)
+        atomic_write_bytes(self.target, buffer.getvalue())
+        self._frames = []
+
+    def abort(self) -> None:
+        self._frames = []
+
+
+class PngWriter(FrameWriter):
+    """One frame, one PNG."""
+
+    def _write(self, frame) -> None:
+        if self.written:
+            raise SkincliError("a single .png takes one frame", self.target, code="OUTPUT_FORMAT")
+        self._png = encode_png(frame)
+
+    def commit(self) -> None:
+        from .formats.text import atomic_write_bytes
+
+        if not self.written:
+            raise SkincliError("no frames to write", self.target, code="OUTPUT_EMPTY")
+        _make_parent(self.target)
+        atomic_write_bytes(self.target, self._png)
+
+    def abort(self) -> None:
+        self._png = None
+
+
+def encode_png(frame: np.ndarray) -> bytes:
+    from PIL import Image
+
+    buffer = io.BytesIO()
+    Image.fromarray(frame).save(buffer, format="PNG", compress_level=3)
+    return buffer.getvalue()
+
+
+class SequenceWriter(FrameWriter):
+    """Numbered PNGs into a temporary folder beside the target folder; at the end the
+    folder is renamed into place, or, when the target folder exists, its files are
+    moved in one by one (other files there are left alone)."""
+
+    def __init__(self, path, fps, frame_count):
+        super().__init__(path, fps, frame_count)
+        text = str(path)
+        if PATTERN.search(Path(text).name):
+            self.folder, self.pattern = Path(text).parent, Path(text).name
+        else:
+            self.folder, self.pattern = Path(text.rstrip("/" + os.sep) or "."), "%04d.png"
+        self.folder = Path(os.path.abspath(self.folder))
+        self.temporary = _temporary_name(self.folder)
+
+    def _start(self) -> None:
+        _make_parent(self.folder)
+        self.temporary.mkdir()
+
+    def _write(self, frame) -> None:
+        (self.temporary / (self.pattern % self.written)).write_bytes(encode_png(frame))
+
+    def commit(self) -> None:
+        if not self.written:
+            raise SkincliError("no frames to write", self.folder, code="OUTPUT_EMPTY")
+        if not self.folder.exists():
+            os.replace(self.temporary, self.folder)
+            return
+        for file in sorted(self.temporary.iterdir()):
+            os.replace(file, self.folder / file.name)
+        self.temporary.rmdir()
+
+    def abort(self) -> None:
+        shutil.rmtree(self.temporary, ignore_errors=True)
+
+    @property
+    def first_file(self) -> Path:
+        return self.folder / (self.pattern % 0)
