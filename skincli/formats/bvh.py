@@ -260,8 +260,8 @@ class _Hierarchy:
         if unclosed is not None:
             return self.error(unclosed.line, f"{_what(unclosed)} is never closed (missing "
                               "'}') and the file has no MOTION", "BVH_UNBALANCED_BRACES")
-        return self.error(len(self.reader.lines), "file ends without a MOTION section",
-                          "BVH_MISSING_MOTION")
+        last = max((i for i, line in enumerate(self.reader.lines) if line.strip()), default=0)
+        return self.error(last + 1, "file ends without a MOTION section", "BVH_MISSING_MOTION")
 
 
 def _unique_name(name: str, taken: set[str]) -> str:

@@ -129,19 +129,18 @@ def _read_clip(lines: "Lines", skeleton: Skeleton, findings: Findings | None) ->
     if not fps > 0:
         raise lines.error(lines.line_no, f"clip {name!r}: fps must be positive", "ANIMATION_FPS")
     frames = lines.header_int("frames", MAX_FRAMES)
+    frames_line = lines.line_no
     mode = lines.header_word("interpolation").lower()
     if mode not in ("linear", "step"):
         raise lines.error(lines.line_no, f"unknown interpolation {mode!r} (linear or step)",
                           "ANIMATION_SAMPLER_INVALID_INTERPOLATION")
     J = skeleton.joint_count
     if frames < 1:
-        raise lines.error(lines.line_no, f"clip {name!r} has no frames", "ANIMATION_EMPTY")
-    left = len(lines.rows) - lines.position
-    if frames * (J + 1) > left:  # before allocating: a count the file cannot hold
-        raise lines.error(lines.line_no, f"clip {name!r}: {frames} frames of {J} joints need "
-                          f"{frames * (J + 1)} lines, the file has {left} more", "FILE_TRUNCATED")
-    values = np.empty((frames, J, 7))
-    line_numbers = np.empty((frames, J), np.int64)
+        raise lines.error(frames_line, f"clip {name!r} has no frames", "ANIMATION_EMPTY")
+    # A count the file's lines cannot hold fails within them: room for those is enough.
+    capacity = min(frames, (len(lines.rows) - lines.position) // (J + 1) + 1)
+    values = np.empty((capacity, J, 7))
+    line_numbers = np.empty((capacity, J), np.int64)
     for f in range(frames):
         line_no, fields = lines.next_fields(f"clip {name!r} frame {f}")
         if fields != ["frame", str(f)]:

@@ -1,0 +1,193 @@
+"""Every broken input in tests/data/bad/ (see its manifest.json, written by make_bad.py)
+through the real entry point: `skincli inspect --check --json` must report the case's
+code, severity and place; `skincli export` must exit 1 with one line naming the file
+(no traceback) and leave the output folder as it was; warnings must be printed once
+and refused under --strict. In process, reading any of them stays within a few MB:
+declared sizes are refused before anything is allocated."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tracemalloc
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import pytest
+
+import skincli
+from skincli.errors import SkincliError
+from tests.conftest import ARM, ROOT
+
+BAD = ROOT / "tests" / "data" / "bad"
+MANIFEST = json.loads((BAD / "manifest.json").read_text())
+# Native rig parts replace one file of tests/data/arm; other files are rigs themselves.
+PART_OPTIONS = {".skel": "--skeleton", ".anim": "--animation-file", ".weights": "--weights",
+                ".obj": "--mesh"}
+PREVIOUS = b"an earlier export that must survive"
+
+
+def rig_arguments(entry) -> list[str]:
+    path = BAD / entry["file"]
+    option = PART_OPTIONS.get(path.suffix)
+    return [str(ARM), option, str(path)] if option else [str(path)]
+
+
+def entry_point() -> list[str]:
+    script = Path(sys.executable).with_name("skincli")
+    return [str(script)] if script.exists() else [sys.executable, "-m", "skincli"]
+
+
+def run(*args) -> subprocess.CompletedProcess:
+    return subprocess.run([*entry_point(), *args], capture_output=True, text=True, cwd=ROOT,
+                          timeout=120, env={**os.environ, "PYTHONWARNINGS": "error::RuntimeWarning"})
+
+
+def place_matches(reported, expected) -> bool:
+    """An expected place is the reported one or its start ("line 23" of "line 23 column 4")."""
+    return expected is None or reported == expected or (reported or "").startswith(expected + " ")
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory):
+    """Every case's runs, two at a time: {file: {run name: (CompletedProcess, out folder)}}."""
+    root = tmp_path_factory.mktemp("bad")
+
+    def cases(entry):
+        rig = rig_arguments(entry)
+        folder = root / entry["file"]
+        runs = {"check": (["inspect", "--check", "--json", *rig], None)}
+        for name, strict in (("export", []), ("strict", ["--strict"])):
+            if name == "strict" and entry["severity"] != "warning":
+                continue
+            out = folder / name
+            out.mkdir(parents=True)
+            (out / "out.npz").write_bytes(PREVIOUS)
+            runs[name] = ([*strict, "export", *rig, "--times", "0", "-o", str(out / "out.npz")], out)
+        return entry["file"], {name: (run(*args), out) for name, (args, out) in runs.items()}
+
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        return dict(pool.map(cases, MANIFEST))
+
+
+def ids(entries):
+    return [entry["file"] for entry in entries]
+
+
+ERRORS = [e for e in MANIFEST if e["severity"] == "error"]
+WARNINGS = [e for e in MANIFEST if e["severity"] == "warning"]
+FINE = [e for e in MANIFEST if e["severity"] == "ok"]
+
+
+def test_manifest_lists_every_file_once_and_make_bad_rebuilds_them(tmp_path):
+    listed = {entry["file"] for entry in MANIFEST}
+    assert len(listed) == len(MANIFEST)
+    on_disk = {p.name for p in BAD.iterdir()} - {"manifest.json", "make_bad.py", "__pycache__"}
+    assert on_disk == listed
+    sys.path.insert(0, str(BAD))
+    try:
+        import make_bad
+    finally:
+        sys.path.remove(str(BAD))
+    make_bad.write_all(tmp_path)
+    for name in listed | {"manifest.json"}:
+        assert (tmp_path / name).read_bytes() == (BAD / name).read_bytes(), name
+
+
+def one_error_line(result, entry) -> str:
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    line = lines[0]
+    assert "Traceback" not in result.stderr
+    assert line.startswith(f"skincli: error: {BAD / entry['file']}"), line
+    if entry["place"]:
+        assert f"{BAD / entry['file']}:{entry['place']}" in line, line
+    return line
+
+
+def untouched(out: Path) -> None:
+    assert [p.name for p in out.iterdir()] == ["out.npz"], "a partial output is left"
+    assert (out / "out.npz").read_bytes() == PREVIOUS
+
+
+@pytest.mark.slow  # about 250 runs of the command, two at a time
+@pytest.mark.parametrize("entry", ERRORS, ids=ids(ERRORS))
+def test_inspect_check_reports_the_error_as_a_finding(results, entry):
+    result, _ = results[entry["file"]]["check"]
+    assert result.returncode == 1, result.stderr
+    one_error_line(result, entry)
+    report = json.loads(result.stdout)
+    errors = [f for f in report["findings"] if f["severity"] == "error"]
+    assert len(errors) == 1
+    assert errors[0]["code"] == entry["code"], errors[0]
+    assert errors[0]["file"] == str(BAD / entry["file"])
+    assert place_matches(errors[0]["place"], entry["place"]), errors[0]
+
+
+@pytest.mark.slow  # about 250 runs of the command, two at a time
+@pytest.mark.parametrize("entry", ERRORS, ids=ids(ERRORS))
+def test_export_refuses_with_one_line_and_writes_nothing(results, entry):
+    result, out = results[entry["file"]]["export"]
+    check, _ = results[entry["file"]]["check"]
+    assert result.returncode == 1, result.stderr
+    assert one_error_line(result, entry) == check.stderr.strip()
+    untouched(out)
+
+
+@pytest.mark.slow  # about 250 runs of the command, two at a time
+@pytest.mark.parametrize("entry", WARNINGS, ids=ids(WARNINGS))
+def test_warnings_are_listed_printed_once_and_refused_under_strict(results, entry):
+    runs = results[entry["file"]]
+    check, _ = runs["check"]
+    assert check.returncode == 0, check.stderr
+    findings = json.loads(check.stdout)["findings"]
+    assert [(f["severity"], f["code"]) for f in findings] == [("warning", entry["code"])]
+    assert place_matches(findings[0]["place"], entry["place"])
+    exported, out = runs["export"]
+    assert exported.returncode == 0, exported.stderr
+    warned = [line for line in exported.stderr.splitlines() if line.startswith("skincli: warning")]
+    assert len(warned) == 1 and warned[0].endswith(f"[{entry['code']}]"), exported.stderr
+    assert (out / "out.npz").read_bytes() != PREVIOUS
+    strict, out = runs["strict"]
+    assert strict.returncode == 1
+    lines = strict.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("skincli: error: ") and "--strict" in lines[0]
+    assert entry["code"] in lines[0]
+    untouched(out)
+
+
+@pytest.mark.slow  # about 250 runs of the command, two at a time
+@pytest.mark.parametrize("entry", FINE, ids=ids(FINE))
+def test_repairs_that_need_no_word_read_silently(results, entry):
+    runs = results[entry["file"]]
+    check, _ = runs["check"]
+    assert check.returncode == 0 and json.loads(check.stdout)["findings"] == []
+    exported, out = runs["export"]
+    assert exported.returncode == 0 and exported.stderr.strip() == f"wrote {out / 'out.npz'}"
+
+
+def load_case(entry):
+    path = BAD / entry["file"]
+    option = PART_OPTIONS.get(path.suffix)
+    if option is None:
+        return skincli.load(path)
+    part = {"--skeleton": "skeleton", "--animation-file": "animations", "--weights": "weights",
+            "--mesh": "mesh"}[option]
+    return skincli.load(ARM, **{part: [path] if part == "animations" else path})
+
+
+@pytest.mark.parametrize("entry", ERRORS, ids=ids(ERRORS))
+def test_refused_before_allocating(entry):
+    """The files are a few kB: a reader that allocates 32 MB on one of them trusted a
+    declared size it should have refused (numpy reports its buffers to tracemalloc)."""
+    tracemalloc.start()
+    try:
+        with pytest.raises(SkincliError) as caught:
+            load_case(entry)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert caught.value.code == entry["code"]
+    assert peak < 32 * 2**20, f"{peak / 2**20:.0f} MB allocated"
