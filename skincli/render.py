@@ -737,7 +737,9 @@ class Renderer:
         primitives = []
         if kind == "grid":
             centre, half = (bounds[0] + bounds[1]) / 2, 2.0 * scale
-            texture = floor_texture(self.background, cells=2 * half / grid_step(scale))
+            # Enough texels for one-pixel lines near the camera at this picture size.
+            texels = 1024 if max(self.size) <= 400 else 2048
+            texture = floor_texture(self.background, cells=2 * half / grid_step(scale), size=texels)
             primitives.append(_flat_quad(
                 pr, (centre[0] - half, centre[2] - half, centre[0] + half, centre[2] + half),
                 height, pr.Texture(source=texture, source_channels="RGB"), opaque=True))
