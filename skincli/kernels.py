@@ -1,23 +1,31 @@
-"""Compiled linear blend skinning: one parallel pass over the vertices computes the
-positions and the normals of every frame.
+"""Compiled kernels (numba): linear blend skinning, and forward kinematics of many frames.
+
+Skinning, one parallel pass over the vertices for the positions and normals of every
+frame:
 
     p'_v = Σ_k w_vk M_{i_vk} p_v        n'_v = normalize(Σ_k w_vk L_{i_vk} n_v)
 
 with M (3, 4) a bone's skinning matrix ``T B^-1`` and L its linear (3, 3) part, the
 formula of ``skin.linear_blend``. Each vertex accumulates its 12 blended matrix entries
 in registers, so no (V, K, 3, 4) or (V, 3, 4) temporary exists; results go into output
-arrays the caller may provide and reuse.
+arrays the caller may provide and reuse. Indices may be uint8/uint16 and weights float32
+(``compact_influences``), vertices float32 or float64.
+
+Forward kinematics (``forward_kinematics``): global translations, rotations and
+matrices in one pass, parallel over frames, bit for bit what ``pose`` computes in numpy.
 
 numba is an optional extra (``pip install skincli[fast]``). It is imported on the first
-call of ``linear_blend``, never at import time, so the command line starts fast; the
-compiled code is cached on disk (``cache=True``, in ``skincli/__pycache__`` or, for a
-read-only install, numba's user cache), so later processes load it in well under a
-second instead of compiling again. ``SKINCLI_NO_NUMBA=1`` forces the numpy path.
+kernel call, never at import time, so the command line starts fast; compiled code is
+cached on disk (``cache=True``: ``skincli/__pycache__`` for a source or editable install,
+numba's user cache dir for a read-only one), so a new process loads it in ~0.3 s
+instead of compiling for seconds. ``SKINCLI_NO_NUMBA=1`` forces the numpy paths.
+Processes that share the cores (``--jobs``) should call ``set_thread_count(1)``.
 """
 
 from __future__ import annotations
 
 import os
+import threading
 
 import numpy as np
 
@@ -147,6 +155,40 @@ def numba_disabled() -> bool:
     return os.environ.get("SKINCLI_NO_NUMBA", "").strip().lower() not in ("", "0", "false")
 
 
+# numba's "workqueue" threading layer, unless NUMBA_THREADING_LAYER says otherwise. The
+# default it would pick here, GNU OpenMP, keeps its threads spinning after each kernel
+# (measured: numpy work right after a kernel call ran 2-4x slower on 2 cores) and aborts
+# a process that forks after using it (multiprocessing's default start on Linux).
+# workqueue is fork-safe but must not be entered by two threads at once: _LOCK.
+_THREADING_LAYER = "workqueue"
+_LOCK = threading.Lock()
+
+
+def _run(name, *arguments):
+    """Call compiled kernel ``name`` ("lbs" or "fk"), one thread at a time."""
+    with _LOCK:
+        return _compiled[name](*arguments)
+
+
+def set_thread_count(count: int) -> None:
+    """Threads the kernels may use (default: every core), e.g. 1 in each of N worker
+    processes that share the cores. Takes effect when numba is loaded."""
+    global _thread_count
+    _thread_count = max(1, int(count))
+    if _compiled:
+        _apply_thread_count()
+
+
+_thread_count = None
+
+
+def _apply_thread_count():
+    import numba
+
+    if _thread_count is not None:
+        numba.set_num_threads(min(_thread_count, numba.config.NUMBA_NUM_THREADS))
+
+
 def _kernels():
     """The compiled kernels {"lbs": ..., "fk": ...}, or None without numba (or with
     SKINCLI_NO_NUMBA set). Imports numba on the first call only; each kernel compiles
@@ -160,12 +202,15 @@ def _kernels():
         except ImportError:
             _compiled = False
         else:
+            if "NUMBA_THREADING_LAYER" not in os.environ:
+                numba.config.THREADING_LAYER = _THREADING_LAYER
             _prange = numba.prange
             _write_matrix = numba.njit(inline="always", cache=True)(_write_matrix)
             options = dict(parallel=True, cache=True, nogil=True, error_model="numpy")
             _compiled = {"lbs": numba.njit(fastmath=_FASTMATH, **options)(_lbs_kernel),
                          # FK is cheap: plain IEEE arithmetic keeps it identical to numpy.
                          "fk": numba.njit(fastmath=False, **options)(_fk_kernel)}
+            _apply_thread_count()
     return _compiled or None
 
 
@@ -210,8 +255,7 @@ def forward_kinematics(parents, translations, rotations):
         return None
     if not _compiled and np.prod(shape[:-1], dtype=np.int64) < MIN_JOINT_FRAMES:
         return None
-    compiled = _kernels()
-    if compiled is None:
+    if _kernels() is None:
         return None
     translations = np.ascontiguousarray(translations, dtype=np.float64)
     rotations = np.ascontiguousarray(rotations, dtype=np.float64)
@@ -220,10 +264,10 @@ def forward_kinematics(parents, translations, rotations):
     out_t = np.empty(lead + (joints, 3))
     out_q = np.empty(lead + (joints, 4))
     out_m = np.empty(lead + (joints, 4, 4))
-    compiled["fk"](np.ascontiguousarray(parents, dtype=np.int32),
-                   translations.reshape(frames, joints, 3), rotations.reshape(frames, joints, 4),
-                   out_t.reshape(frames, joints, 3), out_q.reshape(frames, joints, 4),
-                   out_m.reshape(frames, joints, 4, 4))
+    _run("fk", np.ascontiguousarray(parents, dtype=np.int32),
+         translations.reshape(frames, joints, 3), rotations.reshape(frames, joints, 4),
+         out_t.reshape(frames, joints, 3), out_q.reshape(frames, joints, 4),
+         out_m.reshape(frames, joints, 4, 4))
     return out_t, out_q, out_m
 
 
@@ -320,8 +364,7 @@ def linear_blend(vertices, normals, indices, weights, bone_matrices,
     Returns positions (..., V, 3) and normals (..., V, 3) or None. Raises RuntimeError
     without numba, IndexError when any slot names a bone outside 0..B-1.
     """
-    kernel = _kernel()
-    if kernel is None:
+    if _kernel() is None:
         raise RuntimeError("the compiled skinning kernel needs numba "
                            "(pip install 'skincli[fast]') and SKINCLI_NO_NUMBA unset")
     vertices = _as_kernel_array(vertices, _VERTEX_DTYPES, np.float64)
@@ -340,9 +383,9 @@ def linear_blend(vertices, normals, indices, weights, bone_matrices,
     else:
         normals_in = np.ascontiguousarray(normals, dtype=dtype)
         normals_out = _output(out_normals, shape, dtype, "out_normals")
-    bad = kernel(vertices, normals_in, indices, weights, bones,
-                 positions.reshape((frames, count, 3)),
-                 normals_out.reshape((frames, len(normals_in), 3)), dtype.type(1))
+    bad = _run("lbs", vertices, normals_in, indices, weights, bones,
+               positions.reshape((frames, count, 3)),
+               normals_out.reshape((frames, len(normals_in), 3)), dtype.type(1))
     if bad:
         raise IndexError(f"{bad} influences name a bone outside 0..{bone_count - 1}")
     return positions, (None if normals is None else normals_out)

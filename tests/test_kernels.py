@@ -204,9 +204,11 @@ def test_skin_linear_blend_uses_the_kernel_unless_disabled(monkeypatch):
     np.testing.assert_allclose(fast[1], plain[1], rtol=1e-12, atol=1e-12)
 
 
-def run_python(code, **env):
+def run_python(code):
+    """Run ``code`` in a fresh interpreter with skincli's own numba defaults."""
+    environment = {k: v for k, v in os.environ.items() if k != "NUMBA_THREADING_LAYER"}
     return subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
-                          env={**os.environ, **env}, timeout=120)
+                          env=environment, timeout=120)
 
 
 def test_numba_is_imported_only_when_skinning_first_runs():
@@ -297,3 +299,23 @@ def test_slerp_of_sampling_equals_quat_slerp_with_flips_and_equal_keys():
     u[:20], u[20:40] = 0.0, 1.0
     expected = quat.slerp(a, b, np.broadcast_to(u[:, None], (300, 5)))
     np.testing.assert_allclose(sample._slerp_keys(a, b, u), expected, atol=1e-12)
+
+
+def test_kernel_works_after_fork_and_from_concurrent_threads():
+    # numba's default threading layer here (GNU OpenMP) aborts a forked child that runs
+    # a kernel, and its "workqueue" layer aborts on concurrent entry; kernels picks
+    # workqueue and serializes calls.
+    code = ("import multiprocessing, threading, numpy as np\n"
+            "from skincli import kernels\n"
+            "args = (np.ones((20000, 3)), None, np.zeros((20000, 2), np.int32),\n"
+            "        np.full((20000, 2), 0.5), 3 * np.eye(4)[None])\n"
+            "def total(_=None): return float(kernels.linear_blend(*args)[0].sum())\n"
+            "print(total())\n"
+            "with multiprocessing.get_context('fork').Pool(2) as pool: print(*pool.map(total, [0, 1]))\n"
+            "results = []\n"
+            "threads = [threading.Thread(target=lambda: results.append(total())) for _ in range(6)]\n"
+            "[t.start() for t in threads]; [t.join() for t in threads]\n"
+            "print(*results)")
+    result = run_python(code)
+    assert result.returncode == 0, result.stderr
+    assert [float(x) for x in result.stdout.split()] == [180000.0] * 9

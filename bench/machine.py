@@ -1,0 +1,76 @@
+"""A description of the machine a benchmark ran on."""
+
+from __future__ import annotations
+
+import datetime
+import os
+import platform
+import subprocess
+from pathlib import Path
+
+
+def cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def memory_gib() -> float | None:
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemTotal:"):
+                return round(int(line.split()[1]) / 2**20, 1)
+    except OSError:
+        pass
+    return None
+
+
+def numba_description(threads: bool = False) -> dict:
+    """numba's version; with ``threads`` also its thread count and threading layer.
+    Only ask for those after skincli has run a kernel: asking first would start numba's
+    default threading layer instead of the one skincli.kernels chooses."""
+    try:
+        import numba
+    except ImportError:
+        return {"numba": None}
+    description = {"numba": numba.__version__}
+    if threads:
+        description["numba_threads"] = numba.get_num_threads()
+        try:
+            description["numba_threading_layer"] = numba.threading_layer()
+        except ValueError:  # no parallel kernel ran
+            description["numba_threading_layer"] = None
+    return description
+
+
+def git_commit(root: Path) -> str | None:
+    try:
+        result = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root,
+                                capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    return result.stdout.strip() or None
+
+
+def describe(root: Path) -> dict:
+    """CPU, cores, memory, OS, library versions, date and load (the machine may be
+    shared: a high load average means the figures are pessimistic)."""
+    import numpy
+
+    return {
+        "date": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
+        "cpu": cpu_model(),
+        "cores": os.cpu_count(),
+        "usable_cores": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None,
+        "memory_gib": memory_gib(),
+        "os": platform.platform(),
+        "python": platform.python_version(),
+        "numpy": numpy.__version__,
+        **numba_description(),
+        "commit": git_commit(root),
+        "load_average_at_start": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
+    }
