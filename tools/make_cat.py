@@ -118,11 +118,11 @@ def skeleton(bind: np.ndarray) -> Skeleton:
 
 # Body parts for weighting: the torso (spine, neck, head and ears) and the limbs (legs
 # and tail), which must never share a vertex. The mesh is built from the same parts,
-# with the ears as parts of their own so that they blend into the head more tightly.
+# with the head and ears as parts of their own so that they blend more tightly.
 TORSO = ["pelvis", "spine_01", "spine_02", "spine_03", "neck", "head", "ear_left", "ear_right"]
 LIMBS = [f"front_{s}" for s in SIDES] + [f"back_{s}" for s in SIDES] + ["tail"]
-PARTS = ["torso", "ear_left", "ear_right"] + LIMBS
-LIMB_ROWS = slice(3, None)  # the limbs' rows in part_sdfs
+PARTS = ["torso", "head", "ear_left", "ear_right"] + LIMBS
+LIMB_ROWS = slice(4, None)  # the limbs' rows in part_sdfs
 
 
 def part_joints(part: str) -> list[int]:
@@ -145,16 +145,18 @@ def part_primitives() -> dict[str, list[tuple]]:
         ("ellipsoid", (0, 0.177, 0.062), (0.057, 0.073, 0.074)),    # chest
         ("capsule", _p("pelvis"), _p("spine_03"), 0.040, 0.042),     # back line
         ("capsule", _p("spine_03"), _p("head"), 0.046, 0.036),       # neck
-        ("ellipsoid", (0, 0.294, 0.190), (0.052, 0.046, 0.046)),    # skull
-        ("ellipsoid", (0, 0.282, 0.232), (0.019, 0.017, 0.020)),    # muzzle
-        ("ellipsoid", (0, 0.286, 0.251), (0.008, 0.006, 0.007)),    # nose
-        ("ellipsoid", (0, 0.262, 0.230), (0.013, 0.009, 0.014)),    # chin
+    ], "head": [
+        ("ellipsoid", (0, 0.296, 0.193), (0.050, 0.045, 0.044)),    # skull
+        ("ellipsoid", (0, 0.276, 0.232), (0.022, 0.016, 0.016)),    # muzzle
+        ("ellipsoid", (0, 0.284, 0.246), (0.008, 0.006, 0.007)),    # nose
+        ("ellipsoid", (0, 0.259, 0.228), (0.012, 0.008, 0.011)),    # chin
     ]}
     for side, s in SIDES.items():
-        parts["torso"] += [
-            ("ellipsoid", (0.029 * s, 0.279, 0.205), (0.028, 0.024, 0.027)),   # cheeks
-            ("ellipsoid", (0.012 * s, 0.274, 0.242), (0.014, 0.012, 0.013)),   # whisker pads
-            ("ellipsoid", (0.026 * s, 0.224, 0.083), (0.022, 0.030, 0.034))]   # shoulders
+        parts["head"] += [
+            ("ellipsoid", (0.027 * s, 0.276, 0.206), (0.028, 0.024, 0.026)),   # cheeks
+            ("ellipsoid", (0.011 * s, 0.272, 0.240), (0.013, 0.011, 0.011))]   # whisker pads
+        parts["torso"].append(
+            ("ellipsoid", (0.026 * s, 0.224, 0.083), (0.022, 0.030, 0.034)))   # shoulders
         ear = NAMES.index(f"ear_{side}")
         parts[f"ear_{side}"] = [("ear", BIND[ear] + (0.002 * s, -0.010, 0.001), BONE_END[ear],
                                  0.027, 0.0025, s)]
@@ -178,8 +180,8 @@ def part_primitives() -> dict[str, list[tuple]]:
 
 
 # Smooth-minimum blend radius inside each part and where a part joins the torso.
-BLEND_INSIDE = {"torso": 0.030, "front": 0.010, "back": 0.012, "ear": 0.008, "tail": 0.002}
-BLEND_JOIN = {"ear": 0.010, "front": 0.022, "back": 0.022, "tail": 0.016}
+BLEND_INSIDE = {"torso": 0.030, "head": 0.012, "front": 0.010, "back": 0.012, "ear": 0.008, "tail": 0.002}
+BLEND_JOIN = {"head": 0.024, "ear": 0.010, "front": 0.022, "back": 0.022, "tail": 0.016}
 
 
 def smooth_min(a, b, k):
