@@ -8,18 +8,19 @@ construction:
 1. Skeleton: named joints in bind pose (identity rotations), Y up, facing +Z.
 2. Mesh: each body part is a signed-distance primitive (tapered capsules along the
    bones, ellipsoids for chest, belly, head, muzzle, paws), blended with a smooth
-   minimum; marching cubes meshes the zero set, then Taubin smoothing and tangential
-   relaxation make it smooth with even triangles. Limbs are capsules around their
-   bones, so every joint lies on its limb's centre line, inside the volume.
-3. Weights: bone heat diffusion (Baran and Popovic 2007): one sparse solve of
-   (C + M H) w = M H p for all joints. Each vertex belongs to the body part whose
-   primitive is nearest, and may only take weights from that part's joints (plus the
-   joint the part hangs from), so no paw is pulled by the tail and no left leg by a
-   right one.
+   minimum; marching cubes meshes the zero set, then rounds of tangential relaxation
+   (even triangles) and Newton projection back onto the implicit surface make it
+   smooth and exact. Limbs are capsules around their bones, so every joint lies on
+   its limb's centre line, inside the volume.
+3. Weights: bone heat (Baran and Popovic 2007), solved on skeletons that hold the
+   torso and at most one limb, blended by smooth per-limb memberships that vanish
+   wherever another limb is as near: no paw is pulled by the tail and no left leg by a
+   right one, by construction (see the weights section).
 4. Clips: a walk in place (two strides in 2 s at 24 fps; diagonal couplets, paws
    placed by two-bone IK, spine and head counter-motion, tail sway) and a 4 s idle
-   (tail swish, head turn, ear twitch). Every channel is periodic in the clip, and the
-   last key is a copy of the first, so both loop without a jump.
+   (tail swish, head turn, ear flicks, breathing, weight shift with planted paws).
+   Every channel is periodic in the clip and the last key is a copy of the first, so
+   both loop without a jump. Keys are per frame at 24 fps.
 
 Nothing is random, so the output is the same bit for bit on every run. Needs the
 ``generate`` extra (scikit-image, scipy) besides skincli's own dependencies.
@@ -47,8 +48,8 @@ DECIMALS = 6  # positions and normals are rounded so the files stay small and st
 
 # ---------------------------------------------------------------- skeleton
 
-# name, parent, bind position (x left, y up, z forward). The cat is 0.5 long from nose
-# (z = 0.26) to rump (z = -0.24) and stands 0.25 high at the shoulders.
+# name, parent, bind position (x left, y up, z forward). The cat is about 0.5 long from
+# nose (z = 0.25) to rump (z = -0.23) and stands 0.25 high at the shoulders.
 SIDES = {"left": 1.0, "right": -1.0}
 
 
@@ -180,8 +181,16 @@ def part_primitives() -> dict[str, list[tuple]]:
 
 
 # Smooth-minimum blend radius inside each part and where a part joins the torso.
-BLEND_INSIDE = {"torso": 0.030, "head": 0.012, "front": 0.010, "back": 0.012, "ear": 0.008, "tail": 0.002}
+BLEND_INSIDE = {"torso": 0.030, "head": 0.012, "ear": 0.008, "front": 0.010, "back": 0.012,
+                "tail": 0.002}
 BLEND_JOIN = {"head": 0.024, "ear": 0.010, "front": 0.022, "back": 0.022, "tail": 0.016}
+
+
+def dot(a, b):
+    """Dot products over the last axis, by elementwise products rather than BLAS, whose
+    kernels (and so the last bits of the result) differ between CPUs: the mesh must
+    come out the same everywhere."""
+    return np.sum(np.asarray(a) * np.asarray(b), axis=-1)
 
 
 def smooth_min(a, b, k):
@@ -194,7 +203,7 @@ def capsule_sdf(points, a, b, ra, rb):
     """(N,) distance to a capsule from a to b whose radius goes linearly ra -> rb."""
     a, b = np.asarray(a, float), np.asarray(b, float)
     axis = b - a
-    t = np.clip((points - a) @ axis / (axis @ axis), 0.0, 1.0)
+    t = np.clip(dot(points - a, axis) / dot(axis, axis), 0.0, 1.0)
     return np.linalg.norm(points - (a + t[:, None] * axis), axis=1) - (ra + t * (rb - ra))
 
 
@@ -213,10 +222,10 @@ def ear_sdf(points, base, tip, rb, rt, side):
     base, tip = np.asarray(base, float), np.asarray(tip, float)
     axis = (tip - base) / np.linalg.norm(tip - base)
     facing = np.array([0.35 * side, 0.0, 1.0])
-    facing -= (facing @ axis) * axis
+    facing -= dot(facing, axis) * axis
     facing /= np.linalg.norm(facing)
     relative = points - base
-    squashed = relative + (EAR_SQUASH - 1) * (relative @ facing)[:, None] * facing
+    squashed = relative + (EAR_SQUASH - 1) * dot(relative, facing)[:, None] * facing
     return capsule_sdf(base + squashed, base, tip, rb, rt) / EAR_SQUASH
 
 
@@ -359,14 +368,16 @@ MIN_WEIGHT = 0.01  # smaller influences are dropped
 # Extra heat sources for the torso, so that skin far from the spine but near a limb
 # follows the body rather than the limb: along the chest and belly (next to the legs),
 # into the rump (round the root of the tail), between the thighs, and up to the crown
-# (between the ears).
+# and temples (round the ears).
 # (joint, start, end).
 TORSO_EXTRA_BONES = [("spine_03", (0, 0.140, 0.035), (0, 0.138, 0.100)),
                      ("spine_02", (0, 0.152, -0.050), (0, 0.146, 0.035)),
                      ("spine_01", (0, 0.165, -0.125), (0, 0.156, -0.050)),
                      ("pelvis", (0, 0.205, -0.150), (0, 0.200, -0.205)),
                      ("pelvis", (0, 0.172, -0.200), (0, 0.165, -0.125)),
-                     ("head", (0, 0.282, 0.183), (0, 0.330, 0.183))]
+                     ("head", (0, 0.282, 0.183), (0, 0.330, 0.183)),
+                     ("head", (0, 0.282, 0.183), (0.034, 0.305, 0.205)),
+                     ("head", (0, 0.282, 0.183), (-0.034, 0.305, 0.205))]
 
 
 def smoothstep(x):
