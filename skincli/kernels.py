@@ -227,10 +227,8 @@ MIN_VERTEX_FRAMES = 4096
 
 def worthwhile(vertices, bone_matrices) -> bool:
     """Whether skinning len(vertices) vertices in every frame of bone_matrices
-    (..., B, 4, 4) is large enough for the kernel (MIN_VERTEX_FRAMES), or numba is
-    loaded already (then any size is)."""
-    if _compiled:
-        return True
+    (..., B, 4, 4) is large enough for the kernel (MIN_VERTEX_FRAMES). By size only,
+    so which path a call takes never depends on what ran before it."""
     frames = int(np.prod(np.shape(bone_matrices)[:-3], dtype=np.int64))
     return len(vertices) * frames >= MIN_VERTEX_FRAMES
 
@@ -248,12 +246,11 @@ def forward_kinematics(parents, translations, rotations):
     """Global translations (..., J, 3), rotations (..., J, 4) and matrices
     (..., J, 4, 4) of local rigid transforms, as ``pose.global_pose`` followed by
     ``pose.local_matrices`` computes them; None when the compiled kernel is unavailable
-    or the work is below MIN_JOINT_FRAMES (and no kernel is loaded yet), so the caller
-    runs numpy. parents (J,) int, parents[j] < j, roots -1."""
+    or the work is below MIN_JOINT_FRAMES, so the caller runs numpy. parents (J,) int, parents[j] < j, roots -1."""
     shape = np.shape(translations)
     if len(shape) < 2 or shape[-1] != 3 or np.shape(rotations) != shape[:-1] + (4,):
         return None
-    if not _compiled and np.prod(shape[:-1], dtype=np.int64) < MIN_JOINT_FRAMES:
+    if np.prod(shape[:-1], dtype=np.int64) < MIN_JOINT_FRAMES:
         return None
     if _kernels() is None:
         return None
