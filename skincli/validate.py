@@ -152,8 +152,9 @@ def inverse_bind_matrices(matrices, file, place: Place = None) -> np.ndarray:
     matrices = finite(np.asarray(matrices, dtype=np.float64), file, place,
                       "inverse bind matrix")
     linear = matrices[:, :3, :3]
-    size = np.maximum(np.abs(linear).max(axis=(1, 2), initial=0.0), 1e-300)
-    singular = np.abs(np.linalg.det(linear)) < 1e-12 * size**3
+    size = np.abs(linear).max(axis=(1, 2), initial=0.0)
+    unit = linear / np.where(size > 0, size, 1.0)[:, None, None]  # the test is scale-free
+    singular = (size == 0) | (np.abs(np.linalg.det(unit)) < 1e-12)
     if singular.any():
         b = int(np.flatnonzero(singular)[0])
         raise SkincliError(f"inverse bind matrix of joint {b} is singular (not invertible)",
@@ -224,6 +225,8 @@ def _repaired(old: np.ndarray, new: np.ndarray) -> np.ndarray:
 def _check_skeleton(skeleton, file, findings: Findings) -> None:
     names, J = skeleton.names, skeleton.joint_count
     joint = lambda j: f"joint {names[j]!r}"  # noqa: E731
+    if J == 0:
+        raise SkincliError("has no joints (no nodes in its scene)", file, code="SKELETON_EMPTY")
     if len(set(names)) != J:
         repeated = next(n for n in names if names.count(n) > 1)
         raise SkincliError(f"joint name {repeated!r} is used twice", file,

@@ -239,7 +239,7 @@ class _Document:
         if not ok:
             raise self.error("TYPE_MISMATCH", f"{key!r} must be {expected}, found "
                              f"{_short(value)}", place)
-        if isinstance(kind, int) and not np.all(np.isfinite(value)):
+        if isinstance(kind, int) and not all(map(_is_finite, value)):
             raise self.error("ACCESSOR_NON_FINITE", f"{key!r} holds NaN or infinity", place)
         return int(value) if kind in ("index", "int") else value
 
@@ -488,6 +488,14 @@ def _is_int(value) -> bool:
         isinstance(value, float) and value.is_integer() and abs(value) < 2**53)
 
 
+def _is_finite(value) -> bool:
+    """A JSON number that fits a float64 (JSON integers may be any size)."""
+    try:
+        return bool(np.isfinite(float(value)))
+    except OverflowError:
+        return False
+
+
 def _is_number(value) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
@@ -702,10 +710,11 @@ def _rest_tracks(skeleton: Skeleton, frames: int, scaled: bool) -> dict[str, np.
 
 
 def _nominal_fps(times: np.ndarray) -> float:
-    """round(1 / median key spacing), at least 1; 30 for a clip of one key."""
+    """round(1 / median key spacing), within 1..1e9; 30 for a clip of one key."""
     if len(times) < 2:
         return 30.0
-    return float(max(1, round(1.0 / float(np.median(np.diff(times))))))
+    spacing = float(np.median(np.diff(times)))
+    return float(min(max(1, round(1.0 / max(spacing, 1e-9))), 10**9))
 
 
 def _channel(doc: _Document, channel: dict, samplers: list, scene: _SceneGraph, place: str):

@@ -64,6 +64,8 @@ def read_obj(path) -> Mesh:
 
 def _index(word: str, count: int) -> int:
     i = int(word)
+    if abs(i) > MAX_ELEMENTS:
+        raise ValueError("index too large to be real")
     return i - 1 if i > 0 else count + i  # OBJ counts from 1; negative counts back
 
 
@@ -76,8 +78,9 @@ def _normals(vertices, faces, normals, face_normals):
         consistent = np.array_equal(per_vertex[faces.ravel()], face_normals.ravel())
         if consistent and per_vertex.min() >= 0 and face_normals.max() < len(normals):
             n = np.array(normals, dtype=np.float64)[per_vertex]
-            length = np.linalg.norm(n, axis=1, keepdims=True)
-            if np.all(np.isfinite(n)) and np.all(length > 0):
+            with np.errstate(over="ignore"):
+                length = np.linalg.norm(n, axis=1, keepdims=True)
+            if np.all(np.isfinite(length)) and np.all(length > 0):
                 # Unit normals keep their exact bits, so a written mesh reads back equal.
                 return np.where(np.abs(length - 1.0) > 1e-12, n / length, n)
     return vertex_normals(vertices, faces.astype(np.int32))
