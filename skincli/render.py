@@ -566,41 +566,52 @@ def renderer_for(rig, plan: RenderPlan) -> "Renderer":
 # The GL side
 
 
-class _DynamicPrimitive:
-    """A pyrender primitive whose vertex data is rewritten in place each frame.
+class _DynamicGeometry:
+    """pyrender primitives sharing one set of vertices that is rewritten each frame:
+    one primitive per face list (a mesh's material groups), each with its own copy of
+    the vertex buffer, since pyrender gives every primitive its own.
 
     pyrender interleaves a primitive's attributes in one buffer, in the order position,
-    normal, (uv), (colour); this writes the same layout with glBufferSubData."""
+    normal, (uv), (colour); ``update`` fills that layout once and writes it into each
+    primitive's buffer with glBufferSubData (cheaper than gathering each group's
+    vertices, and than new primitives, whose index buffers would be uploaded again)."""
 
-    def __init__(self, pyrender, faces, positions, normals, material, uv=None, colors=None):
+    def __init__(self, pyrender, face_lists, materials, positions, normals, uv=None, colors=None):
         self.has_colors = colors is not None
-        self.primitive = pyrender.Primitive(
-            positions=positions, normals=normals, indices=faces, material=material,
-            texcoord_0=uv, color_0=None if colors is None else _rgba(colors))
         width = 6 + (0 if uv is None else 2) + (4 if self.has_colors else 0)
         self.data = np.zeros((len(positions), width), dtype=np.float32)
+        self.data[:, 0:3], self.data[:, 3:6] = positions, normals
         if uv is not None:
             self.data[:, 6:8] = uv
         if self.has_colors:
             self.data[:, -4:] = _rgba(colors)
+        self.primitives = [pyrender.Primitive(
+            positions=self.data[:, 0:3], normals=self.data[:, 3:6], indices=faces, material=material,
+            texcoord_0=None if uv is None else self.data[:, 6:8],
+            color_0=self.data[:, -4:] if self.has_colors else None)
+            for faces, material in zip(face_lists, materials)]
+
+    @property
+    def primitive(self):
+        return self.primitives[0]
 
     def update(self, positions, normals, colors=None) -> None:
-        """New vertex data; the GL context must be current."""
+        """New vertex data (V, 3), (V, 3), (V, 3|4) or None; the context must be current."""
         from OpenGL import GL
 
         self.data[:, 0:3] = positions
         self.data[:, 3:6] = normals
         if self.has_colors and colors is not None:
             self.data[:, -4:] = _rgba(colors)
-        if self.primitive._vaid is None:
-            # Not drawn yet: pyrender uploads these on the first draw.
-            self.primitive.positions = self.data[:, 0:3]
-            self.primitive.normals = self.data[:, 3:6]
-            if self.has_colors:
-                self.primitive.color_0 = self.data[:, -4:]
-            return
-        GL.glBindBuffer(GL.GL_ARRAY_BUFFER, self.primitive._buffers[0])
-        GL.glBufferSubData(GL.GL_ARRAY_BUFFER, 0, self.data.nbytes, self.data)
+        for primitive in self.primitives:
+            if primitive._vaid is None:
+                # Not drawn yet: pyrender uploads these on the first draw.
+                primitive.positions, primitive.normals = self.data[:, 0:3], self.data[:, 3:6]
+                if self.has_colors:
+                    primitive.color_0 = self.data[:, -4:]
+                continue
+            GL.glBindBuffer(GL.GL_ARRAY_BUFFER, primitive._buffers[0])
+            GL.glBufferSubData(GL.GL_ARRAY_BUFFER, 0, self.data.nbytes, self.data)
         GL.glBindBuffer(GL.GL_ARRAY_BUFFER, 0)
 
 
@@ -644,7 +655,7 @@ class Renderer:
         self._camera = pr.PerspectiveCamera(yfov=0.6, aspectRatio=self.size[0] / self.size[1])
         self._camera_node = self.scene.add(self._camera)
         self._lights = _add_lights(pr, self.scene)
-        self.mesh_parts: list[tuple[_DynamicPrimitive, np.ndarray]] = []
+        self.mesh_geometry: _DynamicGeometry | None = None
         self._mesh_node = self._skeleton_node = None
         self._floor_nodes: list = []
         self._skeleton = None
@@ -658,24 +669,17 @@ class Renderer:
         faces use. colored: vertex colours (given to ``draw``) replace the materials.
         Mesh.uv is OpenGL's (v = 0 at the image's bottom row), as pyrender samples it."""
         pr = self.pyrender
-        primitives = []
         closed = is_closed_outward(mesh.vertices, mesh.faces)
-        for group in mesh.groups:
-            faces = mesh.faces[group.start:group.stop]
-            if len(faces) == 0:
-                continue
-            used, local = np.unique(faces, return_inverse=True)
-            textured = mesh.uv is not None and group.texture is not None and not colored
-            uv = mesh.uv[used] if textured else None
-            part = _DynamicPrimitive(pr, local.reshape(-1, 3).astype(np.int32),
-                                     mesh.vertices[used], mesh.normals[used],
-                                     self._group_material(group, colored, textured, closed), uv,
-                                     np.ones((len(used), 4)) if colored else None)
-            self.mesh_parts.append((part, used))
-            primitives.append(part.primitive)
-            if not self.lit:
-                self._unlit.add(id(part.primitive))
-        self._mesh_node = self.scene.add(pr.Mesh(primitives))
+        groups = [g for g in mesh.groups if g.stop > g.start]
+        textured = [mesh.uv is not None and g.texture is not None and not colored for g in groups]
+        self.mesh_geometry = _DynamicGeometry(
+            pr, [mesh.faces[g.start:g.stop] for g in groups],
+            [self._group_material(g, colored, t, closed) for g, t in zip(groups, textured)],
+            mesh.vertices, mesh.normals, mesh.uv if any(textured) else None,
+            np.ones((mesh.vertex_count, 4)) if colored else None)
+        if not self.lit:
+            self._unlit.update(id(p) for p in self.mesh_geometry.primitives)
+        self._mesh_node = self.scene.add(pr.Mesh(self.mesh_geometry.primitives))
         self._samples = surface_samples(mesh.vertices, mesh.faces)
 
     def _group_material(self, group, colored: bool, textured: bool, closed: bool):
@@ -719,12 +723,12 @@ class Renderer:
         pr = self.pyrender
         unit, faces = self._skeleton["sphere"]
         bones_p, bones_n = bone_geometry(np.zeros((len(pairs), 3)), np.ones((len(pairs), 3)), widths)
-        bones = _DynamicPrimitive(pr, bone_faces(len(pairs)), bones_p, bones_n,
-                                  _plain(pr, color, opacity))
+        bones = _DynamicGeometry(pr, [bone_faces(len(pairs))], [_plain(pr, color, opacity)],
+                                 bones_p, bones_n)
         sphere_faces = faces[None] + len(unit) * np.arange(joint_count)[:, None, None]
-        joints = _DynamicPrimitive(pr, sphere_faces.reshape(-1, 3).astype(np.int32),
-                                   np.zeros((len(unit) * joint_count, 3)),
-                                   np.tile(unit, (joint_count, 1)), _plain(pr, JOINT_COLOR, opacity))
+        joints = _DynamicGeometry(pr, [sphere_faces.reshape(-1, 3).astype(np.int32)],
+                                  [_plain(pr, JOINT_COLOR, opacity)],
+                                  np.zeros((len(unit) * joint_count, 3)), np.tile(unit, (joint_count, 1)))
         return bones, joints
 
     def set_floor(self, bounds: np.ndarray, scale: float, kind: str = "shadow",
@@ -774,8 +778,7 @@ class Renderer:
         self._offscreen._platform.make_current()
         if positions is not None:
             shown = None if colors is None else (srgb_to_linear(colors) if self.lit else colors)
-            for part, used in self.mesh_parts:
-                part.update(positions[used], normals[used], None if shown is None else shown[used])
+            self.mesh_geometry.update(positions, normals, shown)
         skeleton_points = None
         if self._skeleton_node is not None and joints is not None:
             skeleton_points = self._update_skeleton(joints)
@@ -878,9 +881,14 @@ def _plain(pr, rgb, opacity: float = 1.0):
 
 
 def _patch_renderer(renderer, unlit: set, in_front: set, samples: int) -> None:
-    """Four changes to one pyrender Renderer (private methods of pyrender 0.1.45 /
+    """Five changes to one pyrender Renderer (private methods of pyrender 0.1.45 /
     pyrender-maintained 1.0, which skincli pins):
 
+    - shader cache: pyrender keys its program cache on PyOpenGL's context object, and
+      under OSMesa that is a fresh pointer object on every call that never compares
+      equal, so every primitive's shaders were compiled again on every frame (and the
+      cache grew without end); programs are cached here per renderer, by shader files
+      and defines;
     - framebuffer: ``samples`` multisamples (pyrender always takes 4; 0 turns
       antialiasing off, which roughly halves software rendering time);
     - read-back: pyrender always reads the depth buffer too and converts it to linear
@@ -933,6 +941,16 @@ def _patch_renderer(renderer, unlit: set, in_front: set, samples: int) -> None:
             width, height, samples)
         renderer._main_fb_dims = (width, height)
 
+    programs = {}
+    get_program = renderer._program_cache.get_program
+
+    def cached_program(vertex_shader, fragment_shader, geometry_shader=None, defines=None):
+        key = (vertex_shader, fragment_shader, geometry_shader, tuple(sorted((defines or {}).items())))
+        if key not in programs:
+            programs[key] = get_program(vertex_shader, fragment_shader, geometry_shader, defines)
+        return programs[key]
+
+    renderer._program_cache.get_program = cached_program
     renderer._configure_main_framebuffer = configure
     renderer._read_main_framebuffer = read
     renderer._get_primitive_program = program
