@@ -44,7 +44,7 @@ _FASTMATH = {"contract"}
 
 
 def _lbs_kernel(vertices, normals, indices, weights, bones, out_positions, out_normals, one):
-    """The numba body (compiled by ``_kernel``). vertices (V, 3), normals (V, 3) or
+    """The numba body of ``linear_blend`` (compiled by ``_kernels``). vertices (V, 3), normals (V, 3) or
     (0, 3) for none, indices (V, K), weights (V, K), bones (F, B, 3, 4) in the vertex
     dtype; writes out_positions (F, V, 3) and out_normals (F, V, 3) (or (F, 0, 3)).
     one: 1 as a scalar of the vertex dtype, so that literals do not promote float32
@@ -146,7 +146,7 @@ def _write_matrix(m, x, y, z, w, tx, ty, tz):
 
 def _prange(n):
     """range() when the body runs as plain Python; numba's prange replaces it when the
-    kernel is compiled (``_kernel`` swaps the global before compiling)."""
+    kernels are compiled (``_kernels`` swaps the global before compiling)."""
     return range(n)
 
 
@@ -156,10 +156,11 @@ def numba_disabled() -> bool:
 
 
 # numba's "workqueue" threading layer, unless NUMBA_THREADING_LAYER says otherwise. The
-# default it would pick here, GNU OpenMP, keeps its threads spinning after each kernel
-# (measured: numpy work right after a kernel call ran 2-4x slower on 2 cores) and aborts
-# a process that forks after using it (multiprocessing's default start on Linux).
-# workqueue is fork-safe but must not be entered by two threads at once: _LOCK.
+# one numba would pick here, GNU OpenMP, put its threads to sleep between calls so
+# slowly that a 10k-vertex call between numpy work took ~8 ms instead of ~0.2 ms
+# (measured on this 2-core machine), and it aborts a process that forks after using it
+# (multiprocessing's default start on Linux). workqueue is fork-safe but must not be
+# entered by two threads at once: _LOCK serializes the calls.
 _THREADING_LAYER = "workqueue"
 _LOCK = threading.Lock()
 
@@ -246,7 +247,8 @@ def forward_kinematics(parents, translations, rotations):
     """Global translations (..., J, 3), rotations (..., J, 4) and matrices
     (..., J, 4, 4) of local rigid transforms, as ``pose.global_pose`` followed by
     ``pose.local_matrices`` computes them; None when the compiled kernel is unavailable
-    or the work is below MIN_JOINT_FRAMES, so the caller runs numpy. parents (J,) int, parents[j] < j, roots -1."""
+    or the work is below MIN_JOINT_FRAMES, so the caller runs numpy.
+    parents (J,) int, parents[j] < j, roots -1."""
     shape = np.shape(translations)
     if len(shape) < 2 or shape[-1] != 3 or np.shape(rotations) != shape[:-1] + (4,):
         return None
