@@ -1,0 +1,127 @@
+"""Ctrl-C in the middle of writing: a long `skincli render` is sent SIGINT once its
+output has started (to the process alone, and to its process group as a terminal does,
+which also stops the ffmpeg encoder); it must stop with status 130 (or 1), say so in one
+line, and leave the folder as it was: no partial file, an older output untouched. The
+per-frame export formats are interrupted in process the same way."""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from skincli import export as export_module
+from tests.conftest import ARM, ROOT
+
+PREVIOUS = b"an earlier render that must survive"
+needs_render = pytest.mark.skipif(importlib.util.find_spec("skincli.commands.render") is None,
+                                  reason="the render command is not built yet")
+
+
+def entry_point() -> list[str]:
+    script = Path(sys.executable).with_name("skincli")
+    return [str(script)] if script.exists() else [sys.executable, "-m", "skincli"]
+
+
+def read_lines(stream, into: list[str]) -> threading.Thread:
+    """Collect a pipe's lines in a thread (progress reports the first frame at once)."""
+    def pump():
+        for line in stream:
+            into.append(line)
+    thread = threading.Thread(target=pump, daemon=True)
+    thread.start()
+    return thread
+
+
+@needs_render
+@pytest.mark.slow
+@pytest.mark.parametrize("output, target", [("out.mp4", "process"), ("out.mp4", "group"),
+                                            ("out.gif", "group"),
+                                            ("frames/%04d.png", "group")])
+def test_sigint_during_render_leaves_nothing_partial(tmp_path, output, target):
+    existing = tmp_path / "out.mp4"
+    existing.write_bytes(PREVIOUS)
+    # bend lasts 1 s: 2001 frames at 2000 fps, far more than render before the signal.
+    command = [*entry_point(), "render", str(ARM), "-a", "bend", "--fps", "2000",
+               "--size", "64x48", "-o", str(tmp_path / output)]
+    env = {**os.environ, "PYOPENGL_PLATFORM": os.environ.get("PYOPENGL_PLATFORM", "osmesa")}
+    process = subprocess.Popen(command, cwd=ROOT, env=env, stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True, start_new_session=True)
+    lines: list[str] = []
+    reader = read_lines(process.stderr, lines)
+    try:
+        deadline = time.monotonic() + 120
+        while not any(" frames " in line for line in lines) and process.poll() is None:
+            assert time.monotonic() < deadline, "the render never started"
+            time.sleep(0.05)
+        assert process.poll() is None, "".join(lines)
+        time.sleep(1.0)  # well into the frames (and into the encoder's output)
+        if target == "group":
+            os.killpg(process.pid, signal.SIGINT)
+        else:
+            process.send_signal(signal.SIGINT)
+        process.wait(timeout=60)
+        reader.join(timeout=10)
+        stderr = "".join(lines)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
+    assert process.returncode in (130, 1), stderr
+    assert "Traceback" not in stderr
+    assert stderr.strip().splitlines()[-1].startswith("skincli: "), stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.mp4"], "a partial output is left"
+    assert existing.read_bytes() == PREVIOUS
+
+
+class Interrupt(Exception):
+    """Stands for the KeyboardInterrupt of Ctrl-C, raised from inside the writer."""
+
+
+@pytest.mark.parametrize("suffix", [".obj", ".ply"])
+def test_interrupted_frame_files_leave_nothing_and_keep_older_files(tmp_path, arm_rig, suffix):
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    older = folder / f"0001{suffix}"
+    older.write_bytes(PREVIOUS)
+    paths = export_module.output_paths(str(folder / f"%04d{suffix}"), 6)
+    done = []
+
+    def advance(count):
+        done.append(count)
+        if len(done) == 4:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        export_module.write_frame_files(arm_rig, np.linspace(0, 1, 6), paths, advance=advance)
+    assert sorted(p.name for p in folder.iterdir()) == [older.name]
+    assert older.read_bytes() == PREVIOUS
+
+
+def test_completed_frame_files_replace_older_ones(tmp_path, arm_rig):
+    paths = export_module.output_paths(str(tmp_path / "%02d.obj"), 3)
+    paths[1].write_bytes(PREVIOUS)
+    export_module.write_frame_files(arm_rig, np.linspace(0, 1, 3), paths)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["00.obj", "01.obj", "02.obj"]
+    assert paths[1].read_bytes() != PREVIOUS and paths[1].read_text().startswith("# skincli")
+
+
+def test_export_creates_no_folder_when_it_fails(tmp_path, capsys, monkeypatch):
+    """A folder made for the output is removed again when the export stops."""
+    from skincli.cli import main
+
+    def fail(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(export_module, "write_npz", fail)
+    status = main(["export", str(ARM), "--times", "0", "-o", str(tmp_path / "a" / "b" / "out.npz")])
+    assert status == 130 and "interrupted" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
