@@ -9,6 +9,7 @@ wrong`` and exit 1; ``--debug`` shows the traceback instead.
 from __future__ import annotations
 
 import importlib
+import signal
 import sys
 
 import click
@@ -67,6 +68,8 @@ def main(argv=None) -> int:
 
     args = sys.argv[1:] if argv is None else list(argv)
     debug = "--debug" in args
+    if argv is None:  # the real command: `kill` cleans up as Ctrl-C does (temporaries go)
+        signal.signal(signal.SIGTERM, _terminated)
     try:
         cli.main(args=args, prog_name="skincli", standalone_mode=False)
     except click.exceptions.Abort:
@@ -91,6 +94,10 @@ def main(argv=None) -> int:
         click.echo(_unexpected(error), err=True)
         return 1
     return 0
+
+
+def _terminated(signum, frame):
+    raise KeyboardInterrupt
 
 
 def _unexpected(error: Exception) -> str:

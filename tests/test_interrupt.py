@@ -1,8 +1,9 @@
 """Ctrl-C in the middle of writing: a long `skincli render` is sent SIGINT once its
 output has started (to the process alone, and to its process group as a terminal does,
-which also stops the ffmpeg encoder); it must stop with status 130 (or 1), say so in one
-line, and leave the folder as it was: no partial file, an older output untouched. The
-per-frame export formats are interrupted in process the same way."""
+which also stops the ffmpeg encoder; and SIGTERM, as `kill` sends); it must stop with
+status 130 (or 1), say so in one line, and leave the folder as it was: no partial file,
+an older output untouched. The per-frame export formats are interrupted in process the
+same way."""
 
 from __future__ import annotations
 
@@ -45,8 +46,10 @@ def read_lines(stream, into: list[str]) -> threading.Thread:
 @pytest.mark.slow
 @pytest.mark.parametrize("output, target", [("out.mp4", "process"), ("out.mp4", "group"),
                                             ("out.gif", "group"),
-                                            ("frames/%04d.png", "group")])
+                                            ("frames/%04d.png", "group"),
+                                            ("out.mp4", "terminate")])
 def test_sigint_during_render_leaves_nothing_partial(tmp_path, output, target):
+    """target: SIGINT to the process or its group (Ctrl-C), or SIGTERM (`kill`)."""
     existing = tmp_path / "out.mp4"
     existing.write_bytes(PREVIOUS)
     # bend lasts 1 s: 2001 frames at 2000 fps, far more than render before the signal.
@@ -67,7 +70,7 @@ def test_sigint_during_render_leaves_nothing_partial(tmp_path, output, target):
         if target == "group":
             os.killpg(process.pid, signal.SIGINT)
         else:
-            process.send_signal(signal.SIGINT)
+            process.send_signal(signal.SIGTERM if target == "terminate" else signal.SIGINT)
         process.wait(timeout=60)
         reader.join(timeout=10)
         stderr = "".join(lines)
