@@ -165,8 +165,13 @@ def extreme_points(positions: np.ndarray, directions: np.ndarray) -> np.ndarray:
     """The vertices of positions (F, V, 3) farthest along each direction (D, 3) in each
     frame: (F * D, 3). On them the framing inequality peaks when the directions include
     the view's (see ``view_directions``); other directions cover the rest of the hull."""
-    reach = positions @ directions.T  # (F, V, D)
-    best = np.argmax(reach, axis=1)  # (F, D)
+    positions = np.asarray(positions)
+    frames, vertices, _ = positions.shape
+    # One (D, 3) @ (3, F*V) product in float32 (a choice among vertices needs no more),
+    # laid out so the argmax runs along contiguous memory: the costly step of planning.
+    flat = positions.reshape(-1, 3).astype(np.float32)
+    reach = (directions.astype(np.float32) @ flat.T).reshape(len(directions), frames, vertices)
+    best = np.argmax(reach, axis=2).T  # (F, D)
     return np.take_along_axis(positions, best[..., None], axis=1).reshape(-1, 3)
 
 

@@ -400,13 +400,12 @@ def plan_render(rig, times, options: RenderOptions) -> RenderPlan:
     times = np.atleast_1d(np.asarray(times, dtype=np.float64))
     width, height = options.render_size
     directions = view_directions(options.view, width / height)
-    points, low, high = [], np.full(3, np.inf), np.full(3, -np.inf)
+    points = []
     for positions, _, joints in frame_geometry(rig, times, options, with_normals=False):
-        cloud = positions if positions is not None else joints
-        points.append(extreme_points(cloud, directions))
-        low = np.minimum(low, cloud.min(axis=(0, 1)))
-        high = np.maximum(high, cloud.max(axis=(0, 1)))
+        points.append(extreme_points(positions if positions is not None else joints, directions))
     points = np.concatenate(points)
+    # The directions include the six axes, so these are the bounds of every vertex.
+    low, high = points.min(axis=0), points.max(axis=0)
     scale = float(np.linalg.norm(high - low)) or 1.0
     if not uses_mesh(rig, options):
         # Joints are points; their spheres and bones reach a little farther.

@@ -127,8 +127,9 @@ def clip_times(loaded, animation, frames, fps, speed, loop, needs_clip: bool):
 @rig_options(skeleton_option="--skeleton-file")
 @clip_options
 @click.option("--mode", type=click.Choice(["skin", "bind", "skeleton", "weights"]), default="skin",
-              show_default=True, help="skin: the animated mesh; bind: the rest mesh; skeleton: "
-              "the bones alone; weights: each vertex coloured by its strongest joint.")
+              show_default=True, help="skin: the animated mesh; bind: the rest mesh (one "
+              "frame unless --frames or --orbit); skeleton: the bones alone; weights: each "
+              "vertex coloured by its strongest joint.")
 @click.option("--skeleton", "show_skeleton", is_flag=True,
               help="Draw the skeleton over the mesh (seen through it).")
 @skinning_options
@@ -159,7 +160,10 @@ def render_command(ctx, rig, mesh, skeleton, animation_files, weights, animation
     check_output(output)
     view = view_of(view_name, azimuth, elevation, distance, orbit)
     loaded = load_rig(ctx, rig, mesh, skeleton, animation_files, weights)
-    times, rate = clip_times(loaded, animation, frames, fps, speed, loop, needs_clip=mode != "bind")
+    if mode == "bind" and frames is None and not orbit:
+        times, rate = [0.0], fps or 30.0  # the rest pose does not move: one frame
+    else:
+        times, rate = clip_times(loaded, animation, frames, fps, speed, loop, needs_clip=mode != "bind")
     options = RenderOptions(
         mode="skin" if mode == "weights" else mode, skeleton=show_skeleton,
         skinning=skinning, max_influences=max_influences, animation=animation,
