@@ -488,3 +488,16 @@ def test_facing_shade_keeps_colours_facing_the_camera_exact():
     np.testing.assert_allclose(shaded[0], 0.8)  # facing: exact
     np.testing.assert_allclose(shaded[1], 0.8 * 0.5)  # edge-on: darkened by the amount
     np.testing.assert_allclose(shaded[2], 0.8 * (1 - 0.5 * (1 - np.sqrt(0.5)) ** 2))
+
+
+def test_a_rig_without_mesh_renders_its_skeleton(shared, tmp_path, capsys):
+    bvh = shared / "fixtures" / "bvh" / "cmu_12_01_walk.bvh"
+    out = tmp_path / "walk.gif"
+    status, err = cli(capsys, "render", bvh, "--frames", "0:40:20", "--size", "96x72",
+                      "--backend", "osmesa", "-o", out)
+    assert status == 0, err
+    assert "no mesh; drawing its skeleton" in err
+    from PIL import Image
+
+    with Image.open(out) as gif:
+        assert gif.n_frames == 3

@@ -160,6 +160,12 @@ def render_command(ctx, rig, mesh, skeleton, animation_files, weights, animation
     check_output(output)
     view = view_of(view_name, azimuth, elevation, distance, orbit)
     loaded = load_rig(ctx, rig, mesh, skeleton, animation_files, weights)
+    if loaded.mesh is None and mode == "skin":
+        from ..progress import note
+
+        note("skincli: note: the rig has no mesh; drawing its skeleton (--mode skeleton)",
+             is_quiet(ctx))
+        mode = "skeleton"
     if mode == "bind" and frames is None and not orbit:
         times, rate = [0.0], fps or 30.0  # the rest pose does not move: one frame
     else:
