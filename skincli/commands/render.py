@@ -36,7 +36,8 @@ def look_options(command):
         click.option("--backend", type=click.Choice(["auto", "osmesa", "egl"]), default="auto",
                      show_default=True, help="OpenGL: EGL on a GPU, OSMesa (software) otherwise."),
         click.option("--antialias/--no-antialias", default=True, show_default=True,
-                     help="4x multisampling (smooth edges; costs about 1.5-2x render time in software)."),
+                     help="4x multisampling: smooth edges (in software about 1.5x the render "
+                     "time for the cat, 3x for dense meshes)."),
     ]
     return functools.reduce(lambda f, d: d(f), reversed(decorators), command)
 

@@ -47,7 +47,7 @@ def weights_command(ctx, rig, mesh, skeleton, animation_files, weights, bone, do
 
     \b
     Examples:
-      skincli weights --bone spine_2 -o spine.png
+      skincli weights --bone spine_02 -o spine.png
       skincli weights --dominant -o regions.png
       skincli weights fox.glb --bone 5 -a Walk --frames 0:24 -o hip.mp4
     """
