@@ -394,17 +394,15 @@ def uses_mesh(rig, options: RenderOptions) -> bool:
     return True
 
 
-def plan_render(rig, times, options: RenderOptions) -> RenderPlan:
-    """Fit the camera to every requested frame: the clip is posed (and skinned) once in
-    chunks and only each frame's extreme points are kept."""
+def plan_render(rig, times, options: RenderOptions, points: np.ndarray | None = None) -> RenderPlan:
+    """Fit the camera to every requested frame. ``points`` (N, 3): what the camera
+    must keep in view, by default ``clip_points`` of this rig and options; pass the
+    points of several renders (e.g. one per skinning method) to give them one camera."""
     times = np.atleast_1d(np.asarray(times, dtype=np.float64))
     width, height = options.render_size
-    directions = view_directions(options.view, width / height)
-    points = []
-    for positions, _, joints in frame_geometry(rig, times, options, with_normals=False):
-        points.append(extreme_points(positions if positions is not None else joints, directions))
-    points = np.concatenate(points)
-    # The directions include the six axes, so these are the bounds of every vertex.
+    if points is None:
+        points = clip_points(rig, times, options)
+    # The points include each frame's extremes along the six axes: these are the bounds.
     low, high = points.min(axis=0), points.max(axis=0)
     scale = float(np.linalg.norm(high - low)) or 1.0
     if not uses_mesh(rig, options):
@@ -412,6 +410,17 @@ def plan_render(rig, times, options: RenderOptions) -> RenderPlan:
         points = np.concatenate([points + d * 0.03 * scale for d in np.concatenate([np.eye(3), -np.eye(3)])])
     shot = frame_points(points, options.view, len(times), width / height)
     return RenderPlan(times, shot, np.array([low, high]), scale, options)
+
+
+def clip_points(rig, times, options: RenderOptions) -> np.ndarray:
+    """(N, 3) the extreme vertices (joints, in skeleton mode) of every frame along the
+    directions the camera fit needs: the clip is posed and skinned once, in chunks."""
+    times = np.atleast_1d(np.asarray(times, dtype=np.float64))
+    width, height = options.render_size
+    directions = view_directions(options.view, width / height)
+    points = [extreme_points(positions if positions is not None else joints, directions)
+              for positions, _, joints in frame_geometry(rig, times, options, with_normals=False)]
+    return np.concatenate(points)
 
 
 def frame_geometry(rig, times: np.ndarray, options: RenderOptions, with_normals: bool = True

@@ -501,3 +501,18 @@ def test_a_rig_without_mesh_renders_its_skeleton(shared, tmp_path, capsys):
 
     with Image.open(out) as gif:
         assert gif.n_frames == 3
+
+
+def test_renders_sharing_points_share_one_camera(arm_rig):
+    """Side-by-side panels (say, two skinning methods) get one camera from the union of
+    their clip points."""
+    from skincli.render import clip_points
+
+    times = np.linspace(0, 1, 3)
+    lbs = RenderOptions(size=SIZE, backend="osmesa", animation="bend")
+    dqs = RenderOptions(size=SIZE, backend="osmesa", animation="bend", skinning="dqs")
+    points = np.concatenate([clip_points(arm_rig, times, lbs), clip_points(arm_rig, times, dqs)])
+    plans = [plan_render(arm_rig, times, o, points) for o in (lbs, dqs)]
+    np.testing.assert_array_equal(plans[0].shot.poses, plans[1].shot.poses)
+    alone = plan_render(arm_rig, times, lbs)
+    assert plans[0].shot.distance >= alone.shot.distance - 1e-9
