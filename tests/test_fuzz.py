@@ -6,8 +6,9 @@ JSON fields deleted or given other values, binary buffer elements overwritten.
 
 The property: reading either raises SkincliError (one line, naming a file) or gives a
 rig that keeps every invariant of the model, checked here independently of
-skincli.validate, on which sampling and skinning run. Derandomized, so CI runs the same
-examples every time; the counts below are several thousand per format.
+skincli.validate, on which sampling, skinning and `skincli inspect`'s reports run.
+Derandomized, so CI runs the same examples every time; the counts below are several
+thousand per format (SKINCLI_FUZZ_SCALE multiplies them).
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import skincli
+from skincli import diagnose
 from skincli.errors import SkincliError
 from tests.conftest import ARM, ROOT, SHARED
 
@@ -100,6 +102,8 @@ def must_fail_cleanly_or_hold(load, outcomes: Counter) -> None:
         return
     outcomes["read"] += 1
     check_invariants(rig)
+    for report in diagnose.REPORTS.values():  # what `skincli inspect` shows of it
+        json.dumps(report(rig))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # huge but finite input may overflow
         for clip in rig.animations[:1]:
