@@ -26,6 +26,12 @@ def hex_colors(codes) -> np.ndarray:
 
 VIRIDIS = hex_colors(VIRIDIS_HEX)
 CATEGORICAL = hex_colors(CATEGORICAL_HEX)
+# ColorBrewer's RdBu (Brewer, colorbrewer2.org, 11 classes) from blue to red, its
+# near-white middle (f7f7f7) made pure white so "no change" is exactly white; lightness
+# falls evenly towards both ends, so neither side looks stronger than the other.
+DIVERGING_HEX = ("053061", "2166ac", "4393c3", "92c5de", "d1e5f0", "ffffff", "fddbc7",
+                 "f4a582", "d6604d", "b2182b", "67001f")
+DIVERGING = hex_colors(DIVERGING_HEX)
 
 
 def sequential(values, stops: np.ndarray = VIRIDIS) -> np.ndarray:
@@ -35,6 +41,12 @@ def sequential(values, stops: np.ndarray = VIRIDIS) -> np.ndarray:
     low = np.minimum(scaled.astype(np.int64), len(stops) - 2)
     fraction = (scaled - low)[..., None]
     return stops[low] * (1 - fraction) + stops[low + 1] * fraction
+
+
+def diverging(values, stops: np.ndarray = DIVERGING) -> np.ndarray:
+    """(..., 3) colours of signed values (...,) in [-1, 1] (clipped): -1 the first stop
+    (blue), 0 exactly the middle one (white), 1 the last (red)."""
+    return sequential((np.asarray(values, dtype=np.float64) + 1.0) / 2.0, stops)
 
 
 def categorical(labels, palette: np.ndarray = CATEGORICAL) -> np.ndarray:
@@ -203,3 +215,19 @@ def legend(size: tuple[int, int], title: str, entries, background=(1.0, 1.0, 1.0
         draw.text((x0 + 2 * pad + swatch, y + swatch / 2), label, fill=ink, font=font, anchor="lm")
         y += row
     return Overlay(np.asarray(image))
+
+
+def caption(size: tuple[int, int], texts, background=(1.0, 1.0, 1.0)) -> np.ndarray:
+    """(H, W, 3) uint8: the first of ``texts`` that fits centred on the background,
+    size = (W, H) (a panel's title band; later texts are shorter fallbacks)."""
+    from PIL import Image, ImageDraw
+
+    width, height = size
+    fill = tuple(int(round(255 * c)) for c in background[:3])
+    image = Image.new("RGB", size, fill)
+    draw = ImageDraw.Draw(image)
+    font = _font(max(8, round(0.62 * height)))
+    fitting = [t for t in texts if draw.textlength(t, font=font) <= 0.94 * width]
+    draw.text((width / 2, height / 2), (fitting or list(texts)[-1:])[0], fill=_ink(background),
+              font=font, anchor="mm")
+    return np.asarray(image)
