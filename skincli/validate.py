@@ -116,6 +116,8 @@ def skin_weights(indices, weights, bone_count: int, file, findings: Findings | N
     more than ``tolerance`` is renormalized with one warning (every row is renormalized,
     as Blender does). ``place(v)`` names vertex v."""
     weights = finite(np.asarray(weights, dtype=np.float64), file, place, "weight")
+    # A place that names the vertex itself needs no "vertex v" in the sentence.
+    vertex = (lambda v: "") if callable(place) else (lambda v: f"vertex {v} ")  # noqa: E731
     indices = np.asarray(indices)
     outside = (indices < 0) | (indices >= bone_count)
     if np.issubdtype(indices.dtype, np.floating):
@@ -124,18 +126,18 @@ def skin_weights(indices, weights, bone_count: int, file, findings: Findings | N
     if counted.any():
         v = _first(counted)
         k = int(np.flatnonzero(counted[v])[0])
-        raise SkincliError(f"vertex {v} uses joint {indices[v, k]:g}, outside the skin's "
+        raise SkincliError(f"{vertex(v)}uses joint {indices[v, k]:g}, outside the skin's "
                            f"{bone_count} joints (0..{bone_count - 1})", file, _at(place, v),
                            "ACCESSOR_JOINTS_INDEX_OOB")
     indices = np.where(outside, 0, indices).astype(np.int32)
     if np.any(weights < 0):
         v = _first(weights < 0)
-        raise SkincliError(f"vertex {v} has a negative weight", file, _at(place, v),
+        raise SkincliError(f"{vertex(v)}has a negative weight", file, _at(place, v),
                            "ACCESSOR_WEIGHTS_NEGATIVE")
     total = weights.sum(axis=1)
     if np.any(total <= 0):
         v = int(np.flatnonzero(total <= 0)[0])
-        raise SkincliError(f"vertex {v}'s weights are all zero", file, _at(place, v),
+        raise SkincliError(f"{vertex(v)}has all weights zero", file, _at(place, v),
                            "ACCESSOR_WEIGHTS_ZERO")
     off = np.abs(total - 1.0) > tolerance
     if off.any() and findings is not None:
