@@ -7,6 +7,7 @@ declared sizes are refused before anything is allocated."""
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import subprocess
@@ -191,3 +192,161 @@ def test_refused_before_allocating(entry):
         tracemalloc.stop()
     assert caught.value.code == entry["code"]
     assert peak < 32 * 2**20, f"{peak / 2**20:.0f} MB allocated"
+
+
+
+def test_check_lists_the_warnings_found_before_the_error(capsys):
+    from skincli.cli import main
+
+    skeleton, animation = BAD / "skel_quaternion_non_unit.skel", BAD / "anim_nan.anim"
+    status = main(["inspect", "--check", "--json", str(ARM), "--skeleton", str(skeleton),
+                   "--animation-file", str(animation)])
+    captured = capsys.readouterr()
+    findings = json.loads(captured.out)["findings"]
+    assert status == 1
+    assert [(f["severity"], f["code"], f["file"]) for f in findings] == [
+        ("warning", "QUATERNION_NON_UNIT", str(skeleton)),
+        ("error", "ACCESSOR_NON_FINITE", str(animation))]
+    assert captured.err.strip().splitlines() == [
+        f"skincli: error: {animation}:line 8: NaN or infinite value"]
+
+
+def test_strict_check_lists_the_warnings_and_fails(capsys):
+    from skincli.cli import main
+
+    path = BAD / "weights_off_one.gltf"
+    status = main(["--strict", "inspect", "--check", "--json", str(path)])
+    captured = capsys.readouterr()
+    assert status == 1
+    assert [f["code"] for f in json.loads(captured.out)["findings"]] == [
+        "ACCESSOR_WEIGHTS_NON_NORMALIZED"]
+    assert len(captured.err.strip().splitlines()) == 1 and "(--strict)" in captured.err
+
+
+
+# ---------------------------------------------------------------- rigs built in Python
+
+
+def test_check_rig_refuses_a_clip_for_another_skeleton(arm_rig):
+    from skincli import validate
+    from skincli.rig import Clip
+
+    clip = arm_rig.animations[0]
+    arm_rig.animations.append(Clip("short", clip.times, clip.translations[:, :2],
+                                   clip.rotations[:, :2], fps=clip.fps))
+    with pytest.raises(SkincliError) as caught:
+        validate.check_rig(arm_rig)
+    assert caught.value.code == "ANIMATION_JOINT_COUNT_MISMATCH"
+    assert caught.value.finding.place == "animation 'short'"
+
+
+def test_check_rig_repairs_weights_and_rotations_with_one_warning_each(arm_rig):
+    import numpy as np
+
+    from skincli import validate
+
+    arm_rig.skin.weights = arm_rig.skin.weights * 2.0
+    arm_rig.skeleton.rest_rotations = arm_rig.skeleton.rest_rotations * 3.0
+    validate.check_rig(arm_rig)
+    np.testing.assert_allclose(arm_rig.skin.weights.sum(axis=1), 1.0)
+    np.testing.assert_allclose(np.linalg.norm(arm_rig.skeleton.rest_rotations, axis=1), 1.0)
+    assert sorted(f.code for f in arm_rig.findings) == ["ACCESSOR_WEIGHTS_NON_NORMALIZED",
+                                                        "QUATERNION_NON_UNIT"]
+
+
+def test_check_rig_leaves_cubic_spline_rotations_raw(arm_rig):
+    import numpy as np
+
+    from skincli import validate
+    from skincli.rig import CUBICSPLINE, ROTATION
+
+    clip = arm_rig.animations[0]
+    clip.interpolation[:, ROTATION] = CUBICSPLINE
+    clip.rotations = clip.rotations * 2.0  # raw spline values, normalized after sampling
+    raw = clip.rotations.copy()
+    validate.check_rig(arm_rig)
+    np.testing.assert_array_equal(clip.rotations, raw)
+    assert arm_rig.findings == []
+
+
+def test_check_rig_refuses_a_singular_inverse_bind(arm_rig):
+    from skincli import validate
+
+    arm_rig.skin.inverse_bind[2, :3, :3] = 0.0
+    with pytest.raises(SkincliError) as caught:
+        validate.check_rig(arm_rig)
+    assert caught.value.code == "SKIN_IBM_SINGULAR" and caught.value.finding.place == "bone 2"
+
+
+# ---------------------------------------------------------------- the machine, not the input
+
+needs_render = pytest.mark.skipif(importlib.util.find_spec("skincli.commands.render") is None,
+                                  reason="the render command is not built yet")
+# Imported at start-up through PYTHONPATH: makes loading one shared library fail, as on a
+# machine without it.
+HIDE_LIBRARY = '''
+import ctypes, os
+_hidden = os.environ["SKINCLI_TEST_HIDE_LIBRARY"]
+_load = ctypes.CDLL.__init__
+def _refuse(self, name, *args, **kwargs):
+    if name and _hidden in os.path.basename(str(name)):
+        raise OSError(f"{name}: cannot open shared object file: No such file or directory")
+    _load(self, name, *args, **kwargs)
+ctypes.CDLL.__init__ = _refuse
+'''
+
+
+def render_with(tmp_path, env, *options):
+    out = tmp_path / "out"
+    out.mkdir()
+    result = subprocess.run([*entry_point(), "render", str(ARM), "--frames", "0", "--size", "32x24",
+                             *options, "-o", str(out / "pose.mp4")], capture_output=True,
+                            text=True, cwd=ROOT, timeout=120, env={**os.environ, **env})
+    return result, out
+
+
+def one_line(result) -> str:
+    lines = result.stderr.strip().splitlines()
+    assert result.returncode == 1 and len(lines) == 1, result.stderr
+    assert lines[0].startswith("skincli: error: ") and "Traceback" not in result.stderr
+    return lines[0]
+
+
+@needs_render
+@pytest.mark.parametrize("backend, library, package", [("osmesa", "OSMesa", "libosmesa6"),
+                                                       ("egl", "EGL", "libegl1")])
+def test_missing_opengl_library_names_the_package(tmp_path, backend, library, package):
+    (tmp_path / "sitecustomize.py").write_text(HIDE_LIBRARY)
+    env = {"PYTHONPATH": str(tmp_path), "SKINCLI_TEST_HIDE_LIBRARY": library,
+           "PYOPENGL_PLATFORM": backend}
+    result, out = render_with(tmp_path, env, "--backend", backend)
+    line = one_line(result)
+    assert package in line and library in line, line
+    assert list(out.iterdir()) == []
+
+
+@needs_render
+@pytest.mark.parametrize("program", ["missing", "broken"])
+def test_missing_or_broken_ffmpeg_is_named_before_rendering(tmp_path, program):
+    exe = tmp_path / "ffmpeg"
+    if program == "broken":
+        exe.write_text("#!/bin/sh\necho 'ffmpeg: cannot execute binary file' >&2\nexit 126\n")
+        exe.chmod(0o755)
+    result, out = render_with(tmp_path, {"IMAGEIO_FFMPEG_EXE": str(exe)})
+    line = one_line(result)
+    assert "ffmpeg" in line and "imageio-ffmpeg" in line, line
+    assert list(out.iterdir()) == []
+
+
+@needs_render
+@pytest.mark.parametrize("name", ["pose.png", "clip.gif", "clip.mp4", "frames/%04d.png"])
+def test_unwritable_render_output_is_refused_before_loading(tmp_path, name):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    # The rig does not exist either: the output must be refused first.
+    result = subprocess.run([*entry_point(), "render", str(tmp_path / "no_rig"), "-o",
+                             str(blocker / name)], capture_output=True, text=True, cwd=ROOT,
+                            timeout=120)
+    line = one_line(result)
+    assert str(blocker) in line and "no_rig" not in line, line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]

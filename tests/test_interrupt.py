@@ -128,3 +128,24 @@ def test_export_creates_no_folder_when_it_fails(tmp_path, capsys, monkeypatch):
     status = main(["export", str(ARM), "--times", "0", "-o", str(tmp_path / "a" / "b" / "out.npz")])
     assert status == 130 and "interrupted" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
+
+
+@needs_render
+@pytest.mark.parametrize("name", ["out.mp4", "out.gif", "out.png", "frames/%04d.png"])
+def test_a_writer_that_fails_at_the_end_leaves_nothing(tmp_path, monkeypatch, name):
+    """The last step (ffmpeg finishing the file, the rename) failing must not leave the
+    temporary output behind either."""
+    from skincli import write
+
+    def fail(*args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(write.os, "replace", fail)
+    (tmp_path / "out.mp4").write_bytes(PREVIOUS)
+    frames = 1 if name == "out.png" else 3
+    with pytest.raises(OSError):
+        with write.open_writer(tmp_path / name, 10.0, frames) as writer:
+            for _ in range(frames):
+                writer.write(np.full((24, 32, 3), 128, np.uint8))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.mp4"]
+    assert (tmp_path / "out.mp4").read_bytes() == PREVIOUS
