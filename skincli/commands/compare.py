@@ -175,10 +175,14 @@ def grid_frames(rig, plans, template, size):
     band. One renderer (the plans share camera, floor and look) draws every panel."""
     import contextlib
 
+    import numpy as np
+
     from ..render import render_frames, renderer_for
 
     width, height = size
     band = label_height(height)
+    fade = edge_fade(width)
+    ground = template[-1, -1].astype(np.float32)  # the background, as drawn in the template
     with contextlib.ExitStack() as stack:
         renderer = stack.enter_context(renderer_for(rig, plans[0]))
         streams = [stack.enter_context(contextlib.closing(render_frames(rig, plan, renderer)))
@@ -187,4 +191,19 @@ def grid_frames(rig, plans, template, size):
             grid = template.copy()
             for i, image in enumerate(images):
                 grid[band:, i * width:(i + 1) * width] = image
+                for edge, ramp in fade:
+                    part = grid[band:, i * width:(i + 1) * width][:, edge]
+                    part[...] = np.rint(ground + (part - ground) * ramp)
             yield grid
+
+
+def edge_fade(width: int, share: float = 0.04):
+    """[(columns, ramp (n, 1))] for a panel's left and right edges: how much of the
+    rendered picture shows there (1 inside, towards 0 at the edge), so a floor shadow
+    running out of one panel does not end in a seam against the next. The camera keeps
+    the mesh a wider margin (camera.MARGIN) from the edges, so only the floor fades."""
+    import numpy as np
+
+    count = max(2, round(share * width))
+    ramp = np.linspace(0.0, 1.0, count + 1)[1:, None].astype(np.float32) ** 0.8
+    return [(slice(0, count), ramp), (slice(width - count, width), ramp[::-1])]
