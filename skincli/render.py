@@ -94,9 +94,40 @@ def import_pyrender(backend: str = "auto"):
             raise SkincliError(f"OpenGL is already set up for {current or 'a window system'} "
                                f"in this process; cannot switch to {chosen}")
     os.environ["PYOPENGL_PLATFORM"] = chosen
-    import pyrender
-
+    if "OpenGL.platform" not in sys.modules:
+        _check_library(chosen)
+    try:
+        import pyrender
+    except (ImportError, OSError, AttributeError) as error:  # PyOpenGL fails in all three ways
+        raise SkincliError(f"cannot load OpenGL for --backend {chosen}: {error}",
+                           code="RENDER_BACKEND") from None
     return pyrender
+
+
+# backend -> (library, Debian package, what to try instead)
+GL_LIBRARIES = {
+    "osmesa": ("OSMesa", "libosmesa6", "--backend egl on a machine with a GPU"),
+    "egl": ("EGL", "libegl1", "--backend osmesa (software rendering)"),
+}
+
+
+def _check_library(backend: str) -> None:
+    """Name the missing system library and its package before PyOpenGL fails on it
+    with an AttributeError deep inside its platform module."""
+    import ctypes
+    from ctypes.util import find_library
+
+    library, package, instead = GL_LIBRARIES[backend]
+    found = find_library(library)
+    try:
+        if found is None:
+            raise OSError(f"lib{library} not found")
+        ctypes.CDLL(found)
+    except OSError:
+        raise SkincliError(f"--backend {backend} needs the {library} library (lib{library}), "
+                           f"which is missing: install the package {package} "
+                           f"(sudo apt-get install {package}) or use {instead}",
+                           code="RENDER_BACKEND") from None
 
 
 # ----------------------------------------------------------------------------------------

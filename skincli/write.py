@@ -58,6 +58,49 @@ def output_kind(path, frame_count: int) -> str:
                        "a frames/%04d.png pattern or a folder", text, code="OUTPUT_FORMAT")
 
 
+def check_writable(path, frame_count: int) -> str:
+    """The output kind of ``path``, after refusing (before any work) outputs that cannot
+    be written: a parent that is a file, a folder without write permission, a file name
+    that is a folder; and, for .mp4, an ffmpeg that does not run."""
+    kind = output_kind(path, frame_count)
+    target = Path(path)
+    if kind == "sequence":
+        target = SequenceWriter.folder_of(path) / "frame"
+    elif target.is_dir():
+        raise SkincliError("is a folder, not a file name", target, code="OUTPUT_UNWRITABLE")
+    existing = target.parent
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        raise SkincliError(f"is not a folder: cannot write {path}", existing, code="OUTPUT_UNWRITABLE")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise SkincliError("folder is not writable", existing, code="OUTPUT_UNWRITABLE")
+    if kind == "mp4":
+        check_ffmpeg()
+    return kind
+
+
+def check_ffmpeg() -> str:
+    """The ffmpeg executable imageio-ffmpeg will use, once it has been seen to run."""
+    import subprocess
+
+    import imageio_ffmpeg
+
+    try:
+        exe = imageio_ffmpeg.get_ffmpeg_exe()
+        run = subprocess.run([exe, "-version"], capture_output=True, timeout=30)
+        if run.returncode == 0:
+            return exe
+        problem = (run.stderr or run.stdout).decode(errors="replace").strip().splitlines()
+        problem = problem[-1] if problem else f"exit status {run.returncode}"
+    except (OSError, RuntimeError, subprocess.TimeoutExpired) as error:
+        exe, problem = os.environ.get("IMAGEIO_FFMPEG_EXE", "ffmpeg"), str(error)
+    raise SkincliError(f"cannot run ffmpeg ({exe}: {problem}); MP4 needs the ffmpeg that "
+                       "imageio-ffmpeg installs (pip install imageio-ffmpeg) or one named by "
+                       "IMAGEIO_FFMPEG_EXE; .gif and .png outputs work without it",
+                       code="FFMPEG_MISSING")
+
+
 def open_writer(path, fps: float, frame_count: int) -> "FrameWriter":
     kind = output_kind(path, frame_count)
     writer = {"mp4": Mp4Writer, "gif": GifWriter, "sequence": SequenceWriter,
@@ -70,12 +113,24 @@ def _temporary_name(target: Path, suffix: str = "") -> Path:
     return target.parent / f".{target.name}.{secrets.token_hex(4)}.partial{suffix}"
 
 
-def _make_parent(target: Path) -> None:
+def _make_parent(target: Path) -> list[Path]:
+    """Create target's folder; -> the folders this created, deepest first."""
+    missing = [f for f in [target.parent, *target.parent.parents] if not f.exists()]
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
     except OSError as error:
         raise SkincliError(f"cannot create the output folder: {error.strerror}", target.parent,
                            code="OUTPUT_UNWRITABLE") from None
+    return missing
+
+
+def _remove_folders(folders: list[Path]) -> None:
+    """Remove folders an aborted writer created, deepest first, if still empty."""
+    for folder in folders:
+        try:
+            folder.rmdir()
+        except OSError:
+            break
 
 
 class FrameWriter:
@@ -89,6 +144,7 @@ class FrameWriter:
         self.frame_count = frame_count
         self.written = 0
         self.size: tuple[int, int] | None = None  # (W, H) of the first frame
+        self._created: list[Path] = []  # folders made for the output, removed on abort
 
     def write(self, frame: np.ndarray) -> None:
         frame = np.asarray(frame)
@@ -107,11 +163,19 @@ class FrameWriter:
         return self
 
     def __exit__(self, kind, error, trace):
-        if kind is None:
+        if kind is not None:
+            self._abort()
+            return False
+        try:
             self.commit()
-        else:
-            self.abort()
+        except BaseException:
+            self._abort()  # finishing can fail too (a full disk at the rename)
+            raise
         return False
+
+    def _abort(self) -> None:
+        self.abort()
+        _remove_folders(self._created)
 
     # Subclasses: _start (first frame's size known), _write, commit, abort.
     def _start(self) -> None:
@@ -131,7 +195,7 @@ class Mp4Writer(FrameWriter):
     def _start(self) -> None:
         import imageio_ffmpeg
 
-        _make_parent(self.target)
+        self._created = _make_parent(self.target)
         width, height = (n + n % 2 for n in self.size)
         self._encoder = imageio_ffmpeg.write_frames(
             str(self.temporary), (width, height), fps=self.fps, codec="libx264",
@@ -187,7 +251,7 @@ class GifWriter(FrameWriter):
                    duration=max(2, round(100 / self.fps)) * 10, optimize=False, disposal=1)
         from .formats.text import atomic_write_bytes
 
-        _make_parent(self.target)
+        self._created = _make_parent(self.target)
         atomic_write_bytes(self.target, buffer.getvalue())
         self._frames = []
 
@@ -208,7 +272,7 @@ class PngWriter(FrameWriter):
 
         if not self.written:
             raise SkincliError("no frames to write", self.target, code="OUTPUT_EMPTY")
-        _make_parent(self.target)
+        self._created = _make_parent(self.target)
         atomic_write_bytes(self.target, self._png)
 
     def abort(self) -> None:
@@ -230,16 +294,21 @@ class SequenceWriter(FrameWriter):
 
     def __init__(self, path, fps, frame_count):
         super().__init__(path, fps, frame_count)
-        text = str(path)
-        if PATTERN.search(Path(text).name):
-            self.folder, self.pattern = Path(text).parent, Path(text).name
-        else:
-            self.folder, self.pattern = Path(text.rstrip("/" + os.sep) or "."), "%04d.png"
-        self.folder = Path(os.path.abspath(self.folder))
+        self.folder = self.folder_of(path)
+        name = Path(str(path)).name
+        self.pattern = name if PATTERN.search(name) else "%04d.png"
         self.temporary = _temporary_name(self.folder)
 
+    @staticmethod
+    def folder_of(path) -> Path:
+        """The folder the frames go to: a pattern's parent, or the folder named."""
+        text = str(path)
+        if PATTERN.search(Path(text).name):
+            return Path(os.path.abspath(Path(text).parent))
+        return Path(os.path.abspath(text.rstrip("/" + os.sep) or "."))
+
     def _start(self) -> None:
-        _make_parent(self.folder)
+        self._created = _make_parent(self.folder)
         self.temporary.mkdir()
 
     def _write(self, frame) -> None:

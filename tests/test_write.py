@@ -180,3 +180,13 @@ def test_no_frames_is_an_error_not_an_empty_file(tmp_path):
 def test_missing_folders_are_created(tmp_path):
     write_all(tmp_path / "deep" / "er" / "a.gif", frames(2))
     assert (tmp_path / "deep" / "er" / "a.gif").exists()
+
+
+@pytest.mark.parametrize("name", ["a.mp4", "a.gif", "seq/%04d.png", "one.png"])
+def test_folders_made_for_a_failed_output_are_removed(tmp_path, name):
+    target = tmp_path / "new" / "deeper" / name
+    with pytest.raises(RuntimeError):
+        with open_writer(target, 10, 1) as writer:
+            writer.write(frames(1)[0])
+            raise RuntimeError("boom")
+    assert list(tmp_path.iterdir()) == []

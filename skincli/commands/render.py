@@ -76,11 +76,11 @@ def default_output(rig, suffix: str) -> str:
 
 
 def check_output(output: str) -> None:
-    """Refuse an unusable output name before anything is loaded or rendered."""
-    from ..write import output_kind
+    """Refuse an unusable output (name, folder, ffmpeg) before anything is loaded or
+    rendered. One .png's frame count is checked once the frames are known."""
+    from ..write import check_writable
 
-    if not str(output).lower().endswith(".png"):  # .png's check needs the frame count
-        output_kind(output, 2)
+    check_writable(output, 1 if str(output).lower().endswith(".png") else 2)
 
 
 def write_frames(ctx, rig, plan, output: str, fps: float) -> None:
