@@ -19,6 +19,16 @@ def cpu_model() -> str:
     return platform.processor() or "unknown"
 
 
+def cpu_target() -> str | None:
+    """The CPU as LLVM (numba's compiler) names it: the generation the kernels are
+    compiled for, where /proc/cpuinfo of a virtual machine only says "Xeon"."""
+    try:
+        import llvmlite.binding as llvm
+    except ImportError:
+        return None
+    return llvm.get_host_cpu_name()
+
+
 def memory_gib() -> float | None:
     try:
         for line in Path("/proc/meminfo").read_text().splitlines():
@@ -64,6 +74,7 @@ def describe(root: Path) -> dict:
     return {
         "date": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
         "cpu": cpu_model(),
+        "cpu_target": cpu_target(),
         "cores": os.cpu_count(),
         "usable_cores": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None,
         "memory_gib": memory_gib(),

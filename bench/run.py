@@ -53,7 +53,8 @@ def main(argv=None) -> int:
         print(f"bench: {name} done in {time.perf_counter() - start:.0f} s", file=sys.stderr)
     description.update(machine.numba_description(threads=True))
     description["load_average_at_end"] = list(os.getloadavg()) if hasattr(os, "getloadavg") else None
-    print(f"\n{description['date']} · {description['cpu']} · {description['cores']} cores · "
+    print(f"\n{description['date']} · {description['cpu']} ({description['cpu_target']}) · "
+          f"{description['cores']} cores · "
           f"numpy {description['numpy']} · numba {description['numba']} · "
           f"load {description['load_average_at_start'][0]:.1f}\n")
     if (description["load_average_at_start"] or [0])[0] > 0.5:
