@@ -18,6 +18,8 @@ import numpy as np
 
 # The colour scale saturates at this factor either way (x0.5 blue .. x2 red).
 SPAN = 2.0
+# The colour bar's title.
+TITLE = "surface area"
 
 
 def triangle_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:

@@ -157,10 +157,10 @@ def scale_strip(height: int, background):
     import numpy as np
 
     from ..colormap import DIVERGING, colorbar
-    from ..distortion import scale_labels
+    from ..distortion import TITLE, scale_labels
 
     def bar(width):
-        return colorbar((width, height), "surface area", DIVERGING, scale_labels(),
+        return colorbar((width, height), TITLE, DIVERGING, scale_labels(),
                         background=background)
 
     probe = 4 * height  # wide enough for any bar; its drawn box says how wide it is
