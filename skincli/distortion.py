@@ -12,8 +12,6 @@ log2(ratio) so that halving and doubling lie the same distance either side of wh
 
 from __future__ import annotations
 
-from typing import Callable
-
 import numpy as np
 
 # The colour scale saturates at this factor either way (x0.5 blue .. x2 red).
@@ -71,18 +69,21 @@ def ratio_colors(ratio: np.ndarray, span: float = SPAN) -> np.ndarray:
     return diverging(ratio_scale(ratio, span))
 
 
-def colorizer(rest_vertices: np.ndarray, faces: np.ndarray, span: float = SPAN) -> Callable:
+class AreaColors:
     """A ``RenderOptions.vertex_colors`` function: (positions (F, V, 3), normals) ->
-    (F, V, 3) colours of each frame's area ratio to the rest mesh (rest areas computed
-    once here)."""
-    rest_vertices = np.asarray(rest_vertices, dtype=np.float64)
-    faces = np.asarray(faces, dtype=np.int64)
-    rest_areas = vertex_areas(rest_vertices, faces)
+    (F, V, 3) colours of each frame's area ratio to the rest mesh (rest_vertices (V, 3),
+    faces (T, 3)); the rest areas are computed once. A class rather than a closure so
+    render options stay picklable for worker processes."""
 
-    def colors(positions, normals=None):
-        return ratio_colors(area_ratio(rest_vertices, positions, faces, rest_areas), span)
+    def __init__(self, rest_vertices: np.ndarray, faces: np.ndarray, span: float = SPAN):
+        self.rest_vertices = np.asarray(rest_vertices, dtype=np.float64)
+        self.faces = np.asarray(faces, dtype=np.int64)
+        self.rest_areas = vertex_areas(self.rest_vertices, self.faces)
+        self.span = span
 
-    return colors
+    def __call__(self, positions, normals=None) -> np.ndarray:
+        ratio = area_ratio(self.rest_vertices, positions, self.faces, self.rest_areas)
+        return ratio_colors(ratio, self.span)
 
 
 def scale_labels(span: float = SPAN, count: int = 5) -> tuple[str, ...]:

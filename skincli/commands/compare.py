@@ -96,11 +96,11 @@ def label_height(panel_height: int) -> int:
 def distortion_options(rig, options):
     """``options`` drawing each vertex in the colour of its area change, unlit (the shape
     read from the same facing shade as ``skincli weights``)."""
-    from ..distortion import colorizer
+    from ..distortion import AreaColors
     from .weights import FACING_SHADE
 
     return replace(options, lit=False, facing_shade=FACING_SHADE,
-                   vertex_colors=colorizer(rig.mesh.vertices, rig.mesh.faces))
+                   vertex_colors=AreaColors(rig.mesh.vertices, rig.mesh.faces))
 
 
 def write_grid(ctx, rig, times, panels, output: str, fps: float, size, with_scale: bool) -> None:
