@@ -78,10 +78,12 @@ def test_sigint_during_render_leaves_nothing_partial(tmp_path, output, target):
         if process.poll() is None:
             os.killpg(process.pid, signal.SIGKILL)
             process.wait()
-    assert process.returncode in (130, 1), stderr
-    assert "Traceback" not in stderr
-    assert stderr.strip().splitlines()[-1].startswith("skincli: "), stderr
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.mp4"], "a partial output is left"
+    left = sorted(p.name for p in tmp_path.iterdir())
+    what = f"status {process.returncode}, folder {left}, stderr:\n{stderr}"
+    assert process.returncode in (130, 1), what
+    assert "Traceback" not in stderr, what
+    assert stderr.strip().splitlines()[-1].startswith("skincli: "), what
+    assert left == ["out.mp4"], f"a partial output is left: {what}"
     assert existing.read_bytes() == PREVIOUS
 
 
