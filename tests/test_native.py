@@ -70,7 +70,7 @@ def test_weights_off_one_are_renormalized_with_a_warning(tmp_path):
     rig = skincli.load(tmp_path)
     np.testing.assert_allclose(rig.skin.weights.sum(axis=1), 1.0)
     assert [f.code for f in rig.findings] == ["ACCESSOR_WEIGHTS_NON_NORMALIZED"]
-    assert rig.findings[0].place == f"{first + 1}: vertex 0"
+    assert rig.findings[0].place == f"line {first + 1}, vertex 0"
 
 
 def test_weights_for_the_wrong_vertex_count(tmp_path):

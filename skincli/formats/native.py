@@ -202,7 +202,7 @@ def read_weights(path, joint_count: int, findings: Findings | None = None):
     table = lines.number_table(vertices, 2 * influences, "vertex")
     line_of = [number for number, _ in lines.rows[start:start + vertices]]
     return validate.skin_weights(table[:, 0::2], table[:, 1::2], joint_count, lines.path,
-                                 findings, place=lambda v: f"{line_of[v]}: vertex {v}")
+                                 findings, place=lambda v: f"line {line_of[v]}, vertex {v}")
 
 
 def write_weights(path, skin: Skin) -> None:
