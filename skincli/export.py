@@ -21,7 +21,7 @@ import os
 import re
 import tempfile
 import zipfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -200,10 +200,13 @@ def output_folders(paths: list[Path]):
 
 def write_npz(path, rig: Rig, times, animation=0, method: str = "lbs",
               max_influences: int | None = None, interpolation: str | None = None,
-              loop: bool = False, advance: Callable[[int], None] | None = None) -> None:
+              loop: bool = False, advance: Callable[[int], None] | None = None,
+              chunks: Iterable | None = None) -> None:
     """The arrays of :func:`export_arrays` as an ``.npz`` that ``np.load`` reads, with
     positions streamed into the archive chunk by chunk, so memory stays at one chunk
-    whatever the number of frames. ``advance(n)`` is called after each chunk."""
+    whatever the number of frames. ``advance(n)`` is called after each chunk.
+    ``chunks``: :func:`deformed_chunks` of these times computed elsewhere (by worker
+    processes, skincli.parallel), in order."""
     times = np.atleast_1d(np.asarray(times, dtype=np.float64))
     header = _npz_header(rig, times, animation, method)
     joints = np.empty((len(times), rig.skeleton.joint_count, 3))
@@ -214,8 +217,10 @@ def write_npz(path, rig: Rig, times, animation=0, method: str = "lbs",
         with archive.open("positions.npy", "w", force_zip64=True) as entry:
             np.lib.format.write_array_header_1_0(entry, {"descr": "<f8", "fortran_order": False,
                                                          "shape": shape})
-            for start, positions, _, chunk_joints in deformed_chunks(
-                    rig, times, animation, method, max_influences, interpolation, loop):
+            if chunks is None:
+                chunks = deformed_chunks(rig, times, animation, method, max_influences,
+                                         interpolation, loop)
+            for start, positions, _, chunk_joints in chunks:
                 entry.write(np.ascontiguousarray(positions, dtype="<f8").tobytes())
                 joints[start:start + len(positions)] = chunk_joints
                 if advance:
@@ -328,26 +333,39 @@ def ply_bytes(positions: np.ndarray, normals: np.ndarray | None, triangles: np.n
     return ("\n".join(header) + "\n").encode("ascii") + b"".join(body)
 
 
-def write_frame_files(rig: Rig, times, paths: list[Path], animation=0, method: str = "lbs",
-                      max_influences: int | None = None, interpolation: str | None = None,
-                      loop: bool = False, advance: Callable[[int], None] | None = None) -> None:
-    """One OBJ or PLY file per time (the format from each path's extension), all renamed
-    into place once the last is written (see :func:`staged_files`)."""
+def frame_file_bytes(rig: Rig, times, paths: list[Path], animation=0, method: str = "lbs",
+                     max_influences: int | None = None, interpolation: str | None = None,
+                     loop: bool = False, first: int = 0) -> Iterator[bytes]:
+    """The contents of each time's OBJ or PLY file (the format from its path's extension),
+    in order; ``first``: the frame number of times[0], which the files' comments give."""
     encode = {".obj": obj_bytes, ".ply": ply_bytes}
     times = np.atleast_1d(np.asarray(times, dtype=np.float64))
     triangles, lines = faces(rig), bones(rig)
+    for start, positions, normals, _ in deformed_chunks(rig, times, animation, method,
+                                                        max_influences, interpolation, loop):
+        for offset in range(len(positions)):
+            index = start + offset
+            comment = f"skincli export: frame {first + index}, t = {float(times[index])!r} s"
+            yield encode[paths[index].suffix.lower()](
+                positions[offset], None if normals is None else normals[offset],
+                triangles, lines, comment)
+
+
+def write_frame_files(rig: Rig, times, paths: list[Path], animation=0, method: str = "lbs",
+                      max_influences: int | None = None, interpolation: str | None = None,
+                      loop: bool = False, advance: Callable[[int], None] | None = None,
+                      files: Iterable[bytes] | None = None) -> None:
+    """One OBJ or PLY file per time (the format from each path's extension), all renamed
+    into place once the last is written (see :func:`staged_files`). ``files``: their
+    contents computed elsewhere (:func:`frame_file_bytes` in worker processes), in order."""
+    if files is None:
+        files = frame_file_bytes(rig, times, paths, animation, method, max_influences,
+                                 interpolation, loop)
     with staged_files() as write:
-        for start, positions, normals, _ in deformed_chunks(rig, times, animation, method,
-                                                            max_influences, interpolation, loop):
-            for offset in range(len(positions)):
-                index = start + offset
-                path = paths[index]
-                comment = f"skincli export: frame {index}, t = {float(times[index])!r} s"
-                write(path, encode[path.suffix.lower()](
-                    positions[offset], None if normals is None else normals[offset],
-                    triangles, lines, comment))
-                if advance:
-                    advance(1)
+        for path, data in zip(paths, files):
+            write(path, data)
+            if advance:
+                advance(1)
 
 
 def write_glb_file(rig: Rig, path) -> None:

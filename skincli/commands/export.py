@@ -8,6 +8,7 @@ import math
 
 import click
 
+from ..parallel import jobs_option
 from .common import clip_options, is_quiet, load_rig, requested_times, rig_options, skinning_options
 
 # Fewer frames than this finish too fast for a progress line to be worth printing.
@@ -20,12 +21,13 @@ PROGRESS_FROM_FRAMES = 20
 @click.option("--times", "times_text", metavar="T1,T2,...",
               help="Clip times in seconds, on the clip's own time axis (instead of --frames).")
 @skinning_options
+@jobs_option
 @click.option("-o", "--output", required=True, metavar="OUT",
               help="Output file; its extension picks the format. Per-frame .obj/.ply take a "
               "pattern such as out/%04d.obj.")
 @click.pass_context
 def export_command(ctx, rig, mesh, skeleton, animation_files, weights, animation, frames, fps,
-                   speed, interp, loop, times_text, skinning, max_influences, output):
+                   speed, interp, loop, times_text, skinning, max_influences, jobs, output):
     """Export deformed vertex positions at chosen times.
 
     \b
@@ -68,18 +70,34 @@ def export_command(ctx, rig, mesh, skeleton, animation_files, weights, animation
     paths = export.output_paths(output, len(times))
     export.check_writable(paths)
     progress = Progress(len(times), "frames", quiet or len(times) < PROGRESS_FROM_FRAMES)
-    options = dict(animation=animation, method=skinning, max_influences=max_influences,
-                   interpolation=interp, loop=loop, advance=progress.advance)
+    settings = dict(animation=animation, method=skinning, max_influences=max_influences,
+                    interpolation=interp, loop=loop)
+    computed = _computed_elsewhere(loaded, times, kind, jobs, paths, settings)
     try:
-        with export.output_folders(paths):
+        with export.output_folders(paths), computed as frames:
             if kind == ".npz":
-                export.write_npz(paths[0], loaded, times, **options)
+                export.write_npz(paths[0], loaded, times, **settings, advance=progress.advance,
+                                 chunks=frames)
             else:
-                export.write_frame_files(loaded, times, paths, **options)
+                export.write_frame_files(loaded, times, paths, **settings,
+                                         advance=progress.advance, files=frames)
     finally:
         progress.close()  # ends a redrawn line, so an error message starts a line of its own
     shown = str(paths[0]) if len(paths) == 1 else f"{len(paths)} files, {paths[0]} .. {paths[-1]}"
     note(f"wrote {shown}", quiet)
+
+
+def _computed_elsewhere(rig, times, kind: str, jobs, paths, settings):
+    """A context holding the frames computed by --jobs worker processes (stopped when
+    it ends), or None when this process computes them."""
+    import contextlib
+
+    from ..parallel import export_in_order, export_jobs
+
+    workers = export_jobs(jobs, rig, kind, len(times))
+    if workers == 1:
+        return contextlib.nullcontext()
+    return contextlib.closing(export_in_order(rig, times, kind, workers, paths, **settings))
 
 
 def _parse_times(text: str):

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import click
 
+from ..parallel import jobs_option
 from .common import clip_options, is_quiet, load_rig, requested_times, rig_options, skinning_options
 
 VIEW_NAMES = ("three-quarter", "front", "side", "top")
@@ -83,19 +84,24 @@ def check_output(output: str) -> None:
     check_writable(output, 1 if str(output).lower().endswith(".png") else 2)
 
 
-def write_frames(ctx, rig, plan, output: str, fps: float) -> None:
-    """Render ``plan`` into ``output`` with a progress bar; print where it went."""
+def write_frames(ctx, rig, plan, output: str, fps: float, jobs=1) -> None:
+    """Render ``plan`` into ``output`` with a progress bar; print where it went. jobs:
+    worker processes (a number or "auto", see skincli.parallel)."""
     import contextlib
 
+    from ..parallel import frames_in_order, render_jobs
     from ..progress import Progress, note
-    from ..render import render_frames
     from ..write import open_writer
 
+    take_over = (ctx.find_root().obj or {}).get("write_frames")
+    if take_over is not None:  # skincli batch renders the plan itself, in chunks
+        return take_over(ctx, rig, plan, output, fps)
     quiet = is_quiet(ctx)
     count = len(plan)
     writer = open_writer(output, fps, count)  # bad output names fail before rendering
     progress = Progress(count, "frames", quiet or count < 2)
-    with writer, contextlib.closing(render_frames(rig, plan)) as frames:
+    workers = render_jobs(jobs, rig, plan)
+    with writer, contextlib.closing(frames_in_order(rig, plan, workers)) as frames:
         for image in frames:
             writer.write(image)
             progress.advance()
@@ -135,6 +141,7 @@ def clip_times(loaded, animation, frames, fps, speed, loop, needs_clip: bool):
               help="Draw the skeleton over the mesh (seen through it).")
 @skinning_options
 @look_options
+@jobs_option
 @click.option("-o", "--output", metavar="OUT",
               help="OUT.mp4, OUT.gif, a frames/%04d.png pattern, a folder, or one .png for one "
               "frame. Default: <rig>.mp4 here (cat.mp4 for the bundled cat).")
@@ -142,7 +149,7 @@ def clip_times(loaded, animation, frames, fps, speed, loop, needs_clip: bool):
 def render_command(ctx, rig, mesh, skeleton, animation_files, weights, animation, frames, fps,
                    speed, interp, loop, mode, show_skeleton, skinning, max_influences, size,
                    view_name, azimuth, elevation, distance, orbit, background, floor, backend,
-                   antialias, output):
+                   antialias, jobs, output):
     """Render a clip offscreen to video or images.
 
     \b
@@ -178,4 +185,4 @@ def render_command(ctx, rig, mesh, skeleton, animation_files, weights, animation
         **look_settings(size, view, background, floor, backend, antialias))
     if mode == "weights":
         options.vertex_colors = dominant_colors(loaded, max_influences)
-    write_frames(ctx, loaded, plan_render(loaded, times, options), output, rate)
+    write_frames(ctx, loaded, plan_render(loaded, times, options), output, rate, jobs)

@@ -1,0 +1,516 @@
+"""Work spread over worker processes: a small process pool that knows which task each
+worker runs, frames rendered by several processes and handed back in order, and the
+``--jobs N|auto`` option of ``render`` and ``export``.
+
+Workers are started with multiprocessing's "spawn" method, never forked: a GL context
+(and numba's thread pool) must not be inherited through fork. Each worker builds its own
+state once (``setup``: e.g. a Renderer, one GL context) and then runs tasks one at a
+time, so the parent always knows which task a worker was running when it died: that
+task alone is lost and can be run again (``WorkerPool``). Results travel back through
+pipes; ``ordered`` keeps at most ``window`` tasks in flight or waiting, so memory stays
+bounded however long the clip, and yields results in task order.
+
+    with WorkerPool(2, _render_setup, (rig, plan)) as pool:
+        for frames in ordered(pool, _render_part, parts, window=4):
+            ...
+
+Frames are split at multiples of the plan's skinning chunk (``RenderOptions.chunk``),
+so every worker poses and skins exactly the batches of frames one process would, and
+the pictures are the same bytes as with ``--jobs 1``.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+import traceback
+from dataclasses import dataclass
+from typing import Any, Callable, Iterable, Iterator
+
+import click
+
+# Estimated cost of one rendered frame in one process (software GL on this class of
+# machine): a fixed part and a part per pixel; 640x480 comes to ~50 ms.
+FRAME_SECONDS = 0.002
+PIXEL_SECONDS = 1.5e-7
+# Starting a worker (a Python process importing numpy, pyrender and skincli, then its
+# GL context) costs about a second; below this much estimated work one process is faster.
+PARALLEL_FROM_SECONDS = 3.0
+# OBJ text costs ~4 us a vertex per frame to format; .npz and .ply are array copies,
+# cheaper than sending the arrays between processes.
+OBJ_VERTEX_SECONDS = 4e-6
+
+
+# ----------------------------------------------------------------------------------------
+# How many processes
+
+
+def available_cores() -> int:
+    """The cores this process may run on (its CPU affinity), at least 1."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def parse_jobs(ctx, param, value):
+    """Click callback: "auto" or a positive integer."""
+    if value is None or str(value).strip().lower() == "auto":
+        return "auto"
+    try:
+        count = int(value)
+    except ValueError:
+        raise click.BadParameter(f"{value!r}: expected a number of processes or auto") from None
+    if count < 1:
+        raise click.BadParameter(f"{value!r}: needs at least 1 process")
+    return count
+
+
+def jobs_option(command):
+    """--jobs N|auto (default auto: one process per core when the work is long enough)."""
+    return click.option(
+        "-j", "--jobs", default="auto", show_default=True, metavar="N|auto", callback=parse_jobs,
+        help="Worker processes, each with its own OpenGL context; frames are written in "
+        "order. auto: one per core, or 1 when the work is too short to gain from more "
+        "(starting a worker costs about a second).")(command)
+
+
+def choose_jobs(requested, parts: int, estimated_seconds: float) -> int:
+    """Processes to use: an explicit count (no more than there are parts), or for
+    "auto" one per core when the work is estimated to take PARALLEL_FROM_SECONDS or more
+    in one process, else 1."""
+    if requested != "auto":
+        return max(1, min(int(requested), parts))
+    if estimated_seconds < PARALLEL_FROM_SECONDS:
+        return 1
+    return max(1, min(available_cores(), parts))
+
+
+def frame_parts(count: int, step: int, jobs: int) -> list[slice]:
+    """Consecutive slices covering ``count`` frames, each a multiple of ``step`` frames
+    long (the last may be shorter), about four per process so the processes finish
+    together."""
+    step = max(1, int(step))
+    batches = -(-count // step)
+    per_part = max(1, -(-batches // max(4 * jobs, 1)))
+    size = per_part * step
+    return [slice(start, min(start + size, count)) for start in range(0, count, size)]
+
+
+def worker_environment(jobs: int) -> dict[str, str]:
+    """Settings for each of ``jobs`` workers sharing the cores: llvmpipe (software GL)
+    and the compiled kernels each get their share of threads, unless set already."""
+    threads = str(max(1, available_cores() // max(jobs, 1)))
+    environment = {}
+    for name in ("LP_NUM_THREADS", "NUMBA_NUM_THREADS"):
+        if name not in os.environ:
+            environment[name] = threads
+    return environment
+
+
+# ----------------------------------------------------------------------------------------
+# The pool
+
+
+@dataclass(frozen=True)
+class TaskError:
+    """An exception raised in a worker, as plain data: its class name, message, skincli
+    error code (for SkincliError) and traceback text."""
+
+    kind: str
+    message: str
+    code: str | None = None
+    trace: str = ""
+
+    @classmethod
+    def of(cls, error: BaseException) -> "TaskError":
+        from .errors import SkincliError
+
+        code = error.code if isinstance(error, SkincliError) else None
+        # click's own text names the option ("Invalid value for '--size': ...").
+        message = error.format_message() if isinstance(error, click.ClickException) else str(error)
+        return cls(type(error).__name__, message, code,
+                   "".join(traceback.format_exception(type(error), error, error.__traceback__)))
+
+    @property
+    def is_input_error(self) -> bool:
+        """A problem with the job itself (bad input or options): running it again
+        gives the same error."""
+        return self.code is not None or self.kind in ("UsageError", "BadParameter",
+                                                      "BadOptionUsage", "NoSuchOption")
+
+    def line(self) -> str:
+        """One line, as the command line prints it."""
+        first = (self.message.splitlines() or [""])[0]
+        if self.is_input_error:
+            return first
+        return f"{self.kind}: {first}" if first else self.kind
+
+    def exception(self) -> Exception:
+        from .errors import SkincliError
+
+        if self.code is not None:
+            return SkincliError(self.message, code=self.code)
+        return WorkerError(self.line())
+
+
+class WorkerError(RuntimeError):
+    """A worker's task failed (not an input error), or a worker died."""
+
+
+@dataclass
+class Outcome:
+    """What became of a task: status "done" (value: its result), "error" (value: a
+    TaskError) or "lost" (the worker died running it; value: its exit description)."""
+
+    tag: Any
+    status: str
+    value: Any
+
+
+@dataclass
+class _Worker:
+    process: Any
+    connection: Any
+    task: Any = None  # tag of the task it runs, None when idle
+
+
+def _serve(connection, setup, setup_args, environment) -> None:
+    """A worker's life: build its state, then run tasks until told to stop or the
+    parent goes away. Ctrl-C is the parent's to handle (it stops the workers)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    os.environ.update(environment)
+    state, failed = None, None
+    if setup is not None:
+        try:
+            state = setup(*setup_args)
+        except Exception as error:
+            failed = TaskError.of(error)
+    while True:
+        try:
+            message = connection.recv()
+        except (EOFError, OSError):
+            return
+        if message is None:
+            return
+        tag, function, args = message
+        if failed is not None:
+            reply = (tag, "error", failed)
+        else:
+            try:
+                reply = (tag, "done", function(state, *args))
+            except Exception as error:
+                reply = (tag, "error", TaskError.of(error))
+        try:
+            connection.send(reply)
+        except (BrokenPipeError, OSError):
+            return
+
+
+class WorkerPool:
+    """``count`` spawned worker processes, each running one task at a time.
+
+    ``setup(*setup_args)`` runs once in each worker and its result is passed as the
+    first argument of every task function there: ``function(state, *args)``. Functions
+    and arguments must be picklable (module-level functions). A worker that dies is
+    replaced, and its task reported "lost"."""
+
+    def __init__(self, count: int, setup: Callable | None = None, setup_args: tuple = (),
+                 environment: dict | None = None):
+        import multiprocessing
+
+        self._context = multiprocessing.get_context("spawn")
+        self._setup, self._setup_args = setup, setup_args
+        self._environment = dict(environment or {})
+        self._workers: list[_Worker] = []
+        self.replaced = 0
+        try:
+            for _ in range(count):
+                self._workers.append(self._start())
+        except BaseException:
+            self.terminate()
+            raise
+
+    def _start(self) -> _Worker:
+        parent_end, child_end = self._context.Pipe()
+        process = self._context.Process(
+            target=_serve, args=(child_end, self._setup, self._setup_args, self._environment),
+            daemon=True, name="skincli-worker")
+        process.start()
+        child_end.close()
+        return _Worker(process, parent_end)
+
+    @property
+    def size(self) -> int:
+        return len(self._workers)
+
+    def idle(self) -> int:
+        return sum(worker.task is None for worker in self._workers)
+
+    def busy(self) -> int:
+        return len(self._workers) - self.idle()
+
+    def submit(self, tag, function: Callable, *args) -> None:
+        """Give the task to an idle worker (there must be one: see ``idle``)."""
+        worker = next(w for w in self._workers if w.task is None)
+        worker.task = tag
+        try:
+            worker.connection.send((tag, function, args))
+        except (BrokenPipeError, OSError):
+            pass  # the worker died; ``wait`` reports its task lost
+
+    def wait(self, timeout: float | None = None) -> list[Outcome]:
+        """Outcomes of tasks that finished (or were lost) within ``timeout`` seconds."""
+        from multiprocessing.connection import wait
+
+        busy = [w for w in self._workers if w.task is not None]
+        if not busy:
+            return []
+        waitables = {}
+        for worker in busy:
+            waitables[worker.connection] = worker
+            waitables[worker.process.sentinel] = worker
+        ready = {id(waitables[r]) for r in wait(list(waitables), timeout)}
+        outcomes = []
+        for worker in busy:
+            if id(worker) in ready:
+                outcomes.append(self._collect(worker))
+        return outcomes
+
+    def _collect(self, worker: _Worker) -> Outcome:
+        tag = worker.task
+        try:
+            if worker.connection.poll():
+                _, status, value = worker.connection.recv()
+                worker.task = None
+                return Outcome(tag, status, value)
+        except (EOFError, OSError):
+            pass
+        # Nothing to read: the process ended mid-task.
+        worker.process.join(5)
+        code = worker.process.exitcode
+        worker.connection.close()
+        index = self._workers.index(worker)
+        self._workers[index] = self._start()
+        self.replaced += 1
+        how = f"killed by signal {-code}" if code is not None and code < 0 else f"exit status {code}"
+        return Outcome(tag, "lost", f"a worker process died ({how})")
+
+    def close(self) -> None:
+        """Stop the workers once their current tasks are done (or a few seconds pass)."""
+        for worker in self._workers:
+            try:
+                worker.connection.send(None)
+            except (BrokenPipeError, OSError):
+                pass
+        for worker in self._workers:
+            worker.process.join(10)
+        self.terminate()
+
+    def terminate(self) -> None:
+        """Stop every worker now."""
+        for worker in self._workers:
+            if worker.process.is_alive():
+                worker.process.terminate()
+        for worker in self._workers:
+            worker.process.join(5)
+            if worker.process.is_alive():
+                worker.process.kill()
+                worker.process.join(5)
+            worker.connection.close()
+        self._workers = []
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, error, trace):
+        if kind is None:
+            self.close()
+        else:
+            self.terminate()
+        return False
+
+
+def ordered(pool: WorkerPool, function: Callable, items: Iterable, window: int,
+            retries: int = 1) -> Iterator:
+    """``function(state, item)`` for each item on the pool's workers, yielded in the
+    items' order. At most ``window`` results are in flight or waiting their turn. A
+    task whose worker died runs again, at most ``retries`` times; a task that raises
+    stops everything and its error is raised here.
+
+    The dispatching runs in a thread, so workers get new tasks while the caller is busy
+    with a result (writing frames); stopping the generator stops the workers."""
+    items = list(items)
+    results: dict[int, Any] = {}
+    condition = threading.Condition()
+    stop = threading.Event()
+    failure: list[BaseException] = []
+
+    def dispatch():
+        attempts = [0] * len(items)
+        waiting = list(range(len(items)))[::-1]  # stack: next index on top
+        try:
+            while not stop.is_set() and (waiting or pool.busy()):
+                with condition:
+                    low = shown[0]
+                    while waiting and pool.idle() and waiting[-1] < low + window:
+                        index = waiting.pop()
+                        pool.submit(index, function, items[index])
+                for outcome in pool.wait(0.05):
+                    if outcome.status == "done":
+                        with condition:
+                            results[outcome.tag] = outcome.value
+                            condition.notify_all()
+                    elif outcome.status == "lost" and attempts[outcome.tag] < retries:
+                        attempts[outcome.tag] += 1
+                        waiting.append(outcome.tag)
+                        waiting.sort(reverse=True)
+                    elif outcome.status == "lost":
+                        raise WorkerError(outcome.value)
+                    else:
+                        raise outcome.value.exception()
+        except BaseException as error:  # handed to the caller's thread
+            with condition:
+                failure.append(error)
+                condition.notify_all()
+
+    shown = [0]  # index of the next result the caller takes
+    thread = threading.Thread(target=dispatch, daemon=True, name="skincli-dispatch")
+    thread.start()
+    try:
+        for index in range(len(items)):
+            with condition:
+                while index not in results and not failure:
+                    condition.wait(0.1)
+                if index not in results:
+                    raise failure[0]
+                value = results.pop(index)
+                shown[0] = index + 1
+            yield value
+    finally:
+        stop.set()
+        thread.join()
+
+
+# ----------------------------------------------------------------------------------------
+# Rendering with several processes
+
+
+def render_jobs(requested, rig, plan) -> int:
+    """Processes for rendering ``plan`` (see ``choose_jobs``); 1 when the plan cannot
+    be sent to another process (per-frame colours computed by a local function)."""
+    import pickle
+
+    width, height = plan.options.size
+    estimate = len(plan) * (FRAME_SECONDS + PIXEL_SECONDS * width * height)
+    parts = len(frame_parts(len(plan), plan.options.chunk, 1))
+    jobs = choose_jobs(requested, parts, estimate)
+    if jobs > 1:
+        try:
+            pickle.dumps(plan.options)
+        except (pickle.PicklingError, AttributeError, TypeError):
+            return 1
+    return jobs
+
+
+def _render_setup(rig, plan):
+    from .render import renderer_for
+
+    return rig, plan, renderer_for(rig, plan)
+
+
+def _render_part(state, frames: slice):
+    """(n, H, W, 3) uint8: the frames of one part of the plan."""
+    import numpy as np
+
+    from .render import render_frames
+
+    rig, plan, renderer = state
+    return np.stack(list(render_frames(rig, plan.part(frames), renderer)))
+
+
+def frames_in_order(rig, plan, jobs: int = 1) -> Iterator:
+    """The frames of ``plan`` as ``render.render_frames`` gives them, (H, W, 3) uint8 one
+    at a time, rendered by ``jobs`` worker processes (each with its own GL context)."""
+    from .render import render_frames
+
+    if jobs <= 1:
+        yield from render_frames(rig, plan)
+        return
+    parts = frame_parts(len(plan), plan.options.chunk, jobs)
+    with WorkerPool(jobs, _render_setup, (rig, plan), worker_environment(jobs)) as pool:
+        results = ordered(pool, _render_part, parts, window=jobs + 1)
+        try:
+            for frames in results:
+                yield from frames
+        finally:
+            results.close()
+
+
+# ----------------------------------------------------------------------------------------
+# Exporting with several processes
+
+
+def export_jobs(requested, rig, kind: str, frame_count: int) -> int:
+    """Processes for exporting ``frame_count`` frames as ``kind`` (".npz", ".obj",
+    ".ply"): auto uses several only for OBJ text, whose formatting dominates; the
+    others copy arrays, cheaper than sending them between processes."""
+    from .export import chunk_frames, vertex_count
+
+    vertices = vertex_count(rig)
+    parts = len(frame_parts(frame_count, chunk_frames(vertices), 1))
+    estimate = frame_count * vertices * OBJ_VERTEX_SECONDS if kind == ".obj" else 0.0
+    return choose_jobs(requested, parts, estimate)
+
+
+def _export_setup(rig, times, settings):
+    return rig, times, settings
+
+
+def _export_arrays(state, frames: slice):
+    """(start, positions, normals, joints) of one part, as export.deformed_chunks."""
+    import numpy as np
+
+    from .export import deformed_chunks
+
+    rig, times, settings = state
+    chunks = list(deformed_chunks(rig, times[frames], **settings))
+    positions = np.concatenate([c[1] for c in chunks])
+    joints = np.concatenate([c[3] for c in chunks])
+    return frames.start, positions, None, joints
+
+
+def _export_files(state, frames: slice, paths):
+    """The file contents of one part's frames (export.frame_file_bytes)."""
+    from .export import frame_file_bytes
+
+    rig, times, settings = state
+    return list(frame_file_bytes(rig, times[frames], paths, first=frames.start, **settings))
+
+
+def export_in_order(rig, times, kind: str, jobs: int, paths=None, **settings) -> Iterator:
+    """For ".npz": chunks (start, positions, None, joints) as export.deformed_chunks
+    yields them; for ".obj"/".ply": each frame file's bytes. Computed by ``jobs``
+    processes, in order. ``settings``: deformed_chunks' keyword arguments."""
+    from .export import chunk_frames, vertex_count
+
+    parts = frame_parts(len(times), chunk_frames(vertex_count(rig)), jobs)
+    with WorkerPool(jobs, _export_setup, (rig, times, settings), worker_environment(jobs)) as pool:
+        if kind == ".npz":
+            results = ordered(pool, _export_arrays, parts, window=jobs + 1)
+        else:
+            results = ordered(pool, _call_files, [(p, paths[p]) for p in parts], window=jobs + 1)
+        try:
+            for result in results:
+                if kind == ".npz":
+                    yield result
+                else:
+                    yield from result
+        finally:
+            results.close()
+
+
+def _call_files(state, item):
+    frames, paths = item
+    return _export_files(state, frames, paths)

@@ -1,0 +1,40 @@
+"""Task functions for the worker-pool tests: module-level, so spawned workers import them."""
+
+import os
+import time
+
+
+def setup(base):
+    return base
+
+
+def add(state, value):
+    return state + value, os.getpid()
+
+
+def fail(state, message):
+    raise ValueError(message)
+
+
+def fail_at(state, item):
+    if item == 2:
+        raise ValueError(f"item {item}")
+    time.sleep(0.05)
+    return item
+
+
+def exit_once(state, marker, value):
+    """End the worker abruptly the first time (creating ``marker``), else return value."""
+    try:
+        os.close(os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+    except FileExistsError:
+        return value
+    os._exit(3)
+
+
+def slow_echo(state, item):
+    marker, value = item
+    time.sleep(0.02 * (value % 3))  # finish out of order
+    if marker:
+        return exit_once(state, marker, value)
+    return value

@@ -1,0 +1,258 @@
+"""--jobs N for render and export, and the worker pool under them: several processes give
+the same bytes as one (PNG frames, OBJ files, .npz arrays) and the same number of video
+frames; a worker that dies loses only its task; errors and Ctrl-C stop the workers and
+leave no partial output. Small pictures and few frames: the machine has two cores."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from skincli import parallel
+from skincli.cli import main
+from skincli.parallel import WorkerPool, choose_jobs, frame_parts, ordered
+from tests.conftest import ARM, ROOT
+
+TWIST = ROOT / "assets" / "twist"
+
+
+def run(*args) -> int:
+    return main(["-q", *map(str, args)])
+
+
+def file_bytes(folder: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+
+
+def video_frames(path: Path) -> np.ndarray:
+    import imageio.v3 as iio
+
+    return np.stack(list(iio.imiter(path)))
+
+
+# ----------------------------------------------------------------------------------------
+# The pure parts
+
+
+@pytest.mark.parametrize("count, step, jobs", [(1, 32, 2), (31, 32, 2), (241, 32, 2), (241, 32, 8),
+                                               (1000, 61, 3), (5, 1, 2)])
+def test_frame_parts_cover_the_frames_in_multiples_of_the_step(count, step, jobs):
+    parts = frame_parts(count, step, jobs)
+    covered = np.concatenate([np.arange(p.start, p.stop) for p in parts])
+    np.testing.assert_array_equal(covered, np.arange(count))
+    assert all((p.stop - p.start) % step == 0 for p in parts[:-1])
+    assert len(parts) <= max(4 * jobs, 1) + 1
+
+
+def test_auto_uses_one_process_for_short_work_and_explicit_counts_are_capped():
+    assert choose_jobs("auto", parts=10, estimated_seconds=0.5) == 1
+    assert choose_jobs("auto", parts=10, estimated_seconds=60) == min(parallel.available_cores(), 10)
+    assert choose_jobs(4, parts=3, estimated_seconds=0.1) == 3
+    assert choose_jobs(2, parts=1, estimated_seconds=60) == 1
+
+
+def test_bad_jobs_values_are_usage_errors(tmp_path, capsys):
+    for value in ("0", "-2", "many"):
+        assert run("render", ARM, "--jobs", value, "-o", tmp_path / "x.mp4") == 2
+        assert "--jobs" in capsys.readouterr().err
+
+
+# ----------------------------------------------------------------------------------------
+# The pool (task functions live in tests/parallel_tasks.py so spawned workers import them)
+
+
+def test_pool_runs_tasks_and_reports_errors_as_data():
+    from tests import parallel_tasks
+
+    with WorkerPool(2, parallel_tasks.setup, (10,)) as pool:
+        pool.submit("a", parallel_tasks.add, 5)
+        pool.submit("b", parallel_tasks.fail, "no luck")
+        outcomes = {}
+        while len(outcomes) < 2:
+            outcomes.update({o.tag: o for o in pool.wait(1.0)})
+    assert outcomes["a"].status == "done" and outcomes["a"].value == (15, outcomes["a"].value[1])
+    assert outcomes["a"].value[1] != os.getpid()  # ran in another process
+    error = outcomes["b"].value
+    assert outcomes["b"].status == "error" and error.kind == "ValueError" and error.message == "no luck"
+    assert "parallel_tasks.py" in error.trace
+
+
+def test_a_dead_worker_loses_only_its_task_and_is_replaced(tmp_path):
+    from tests import parallel_tasks
+
+    marker = tmp_path / "died"
+    with WorkerPool(2, parallel_tasks.setup, (0,)) as pool:
+        pool.submit("dies", parallel_tasks.exit_once, str(marker), 1)
+        pool.submit("lives", parallel_tasks.add, 2)
+        outcomes = {}
+        while len(outcomes) < 2:
+            outcomes.update({o.tag: o for o in pool.wait(1.0)})
+        assert outcomes["dies"].status == "lost" and "died" in outcomes["dies"].value
+        assert outcomes["lives"].status == "done"
+        assert pool.replaced == 1 and pool.size == 2
+        pool.submit("again", parallel_tasks.exit_once, str(marker), 1)  # marker exists: no exit
+        (again,) = pool.wait(30)
+    assert again.status == "done" and again.value == 1
+
+
+def test_ordered_yields_in_order_and_retries_a_lost_task(tmp_path):
+    from tests import parallel_tasks
+
+    marker = tmp_path / "died"
+    items = [(str(marker) if i == 3 else "", i) for i in range(8)]
+    with WorkerPool(2, parallel_tasks.setup, (0,)) as pool:
+        results = list(ordered(pool, parallel_tasks.slow_echo, items, window=3))
+        assert pool.replaced == 1
+    assert results == list(range(8)) and marker.exists()
+
+
+def test_ordered_raises_a_task_error_in_the_caller():
+    from tests import parallel_tasks
+
+    with WorkerPool(2, parallel_tasks.setup, (0,)) as pool:
+        with pytest.raises(parallel.WorkerError, match="ValueError: item 2"):
+            list(ordered(pool, parallel_tasks.fail_at, range(6), window=2))
+
+
+# ----------------------------------------------------------------------------------------
+# render --jobs
+
+
+@pytest.mark.slow
+def test_png_frames_with_two_jobs_are_the_bytes_of_one(tmp_path):
+    """The twist rig (1378 vertices) at 64x48: 97 frames in parts of 32, so the worker
+    processes skin the very batches one process does (compiled kernel or numpy alike)."""
+    common = [TWIST, "-a", "twist", "--fps", "96", "--size", "64x48", "--skeleton"]
+    assert run("render", *common, "--jobs", "1", "-o", f"{tmp_path}/one/") == 0
+    assert run("render", *common, "--jobs", "2", "-o", f"{tmp_path}/two/") == 0
+    one, two = file_bytes(tmp_path / "one"), file_bytes(tmp_path / "two")
+    assert len(one) == 97 and one == two
+
+
+@pytest.mark.slow
+def test_mp4_with_two_jobs_has_the_frames_of_one(tmp_path):
+    common = [ARM, "-a", "bend", "--fps", "80", "--size", "64x48"]
+    assert run("render", *common, "--jobs", "1", "-o", tmp_path / "one.mp4") == 0
+    assert run("render", *common, "--jobs", "2", "-o", tmp_path / "two.mp4") == 0
+    one, two = video_frames(tmp_path / "one.mp4"), video_frames(tmp_path / "two.mp4")
+    assert len(one) == len(two) == 81
+    np.testing.assert_array_equal(one, two)  # same pictures in, same encoder settings
+
+
+def test_render_progress_still_shows_with_jobs(tmp_path, capsys):
+    assert main(["render", str(ARM), "-a", "bend", "--fps", "40", "--size", "32x24", "--jobs", "2",
+                 "-o", str(tmp_path / "x.gif")]) == 0
+    err = capsys.readouterr().err
+    assert "41/41 frames" in err and "wrote" in err
+
+
+def test_an_error_in_a_worker_stops_the_render_and_leaves_no_output(tmp_path, arm_rig):
+    """Workers that cannot set up (an unknown GL backend): the worker's SkincliError is
+    raised in the parent, and the writer leaves nothing."""
+    from dataclasses import replace
+
+    from skincli.errors import SkincliError
+    from skincli.render import RenderOptions, plan_render
+    from skincli.write import open_writer
+
+    options = RenderOptions(size=(32, 24), backend="osmesa", animation="bend", chunk=4)
+    plan = plan_render(arm_rig, np.linspace(0, 1, 40), options)
+    plan = replace(plan, options=replace(options, backend="nonsense"))
+    target = tmp_path / "out.mp4"
+    with pytest.raises(SkincliError, match="unknown backend"):
+        with open_writer(target, 30, len(plan)) as writer:
+            for image in parallel.frames_in_order(arm_rig, plan, jobs=2):
+                writer.write(image)
+    assert list(tmp_path.iterdir()) == []
+
+
+def _processes_with(tag: str) -> list[int]:
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                if tag.encode() in (entry / "environ").read_bytes():
+                    found.append(int(entry.name))
+            except OSError:
+                pass
+    return found
+
+
+@pytest.mark.slow
+def test_ctrl_c_with_jobs_stops_every_worker_and_leaves_nothing(tmp_path):
+    tag = f"SKINCLI_TEST_TAG={uuid.uuid4().hex}"
+    env = {**os.environ, "PYOPENGL_PLATFORM": "osmesa", tag.split("=")[0]: tag.split("=")[1]}
+    script = Path(sys.executable).with_name("skincli")
+    command = [str(script), "render", str(ARM), "-a", "bend", "--fps", "2000", "--size", "64x48",
+               "--jobs", "2", "-o", str(tmp_path / "out.mp4")]
+    process = subprocess.Popen(command, cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
+                               stderr=subprocess.PIPE, text=True, start_new_session=True)
+    deadline = time.monotonic() + 60
+    while len(_processes_with(tag)) < 3 and time.monotonic() < deadline:  # parent + 2 workers
+        time.sleep(0.2)
+    time.sleep(1.0)
+    os.killpg(process.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole group
+    _, err = process.communicate(timeout=60)
+    assert process.returncode == 130, err
+    assert "interrupted" in err and "Traceback" not in err
+    deadline = time.monotonic() + 10
+    while _processes_with(tag) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert _processes_with(tag) == []
+    assert list(tmp_path.iterdir()) == []
+
+
+# ----------------------------------------------------------------------------------------
+# export --jobs
+
+
+def export_processes(frames: int, suffix: str) -> int:
+    """How many processes `export --jobs 2` of the cat really uses for ``frames`` frames."""
+    import skincli
+
+    return parallel.export_jobs(2, skincli.load(ROOT / "assets" / "cat"), suffix, frames)
+
+
+@pytest.mark.slow
+def test_ply_files_with_two_jobs_are_the_bytes_of_one(tmp_path):
+    """Parts are whole skinning batches (61 frames of the 11k-vertex cat): 63 frames
+    make two, so the second worker's files carry frame numbers from 61 on."""
+    assert export_processes(63, ".ply") == 2
+    common = ["-a", "walk", "--frames", "0:5", "--fps", "300"]
+    assert run("export", *common, "--jobs", "1", "-o", f"{tmp_path}/one/%03d.ply") == 0
+    assert run("export", *common, "--jobs", "2", "-o", f"{tmp_path}/two/%03d.ply") == 0
+    one, two = file_bytes(tmp_path / "one"), file_bytes(tmp_path / "two")
+    assert len(one) == 63 and one == two
+    assert b"frame 62," in one["062.ply"][:200]
+
+
+@pytest.mark.slow
+def test_npz_with_two_jobs_holds_the_arrays_of_one(tmp_path):
+    assert export_processes(81, ".npz") == 2
+    common = ["-a", "walk", "--frames", "0:8", "--fps", "240"]
+    assert run("export", *common, "--jobs", "1", "-o", tmp_path / "one.npz") == 0
+    assert run("export", *common, "--jobs", "2", "-o", tmp_path / "two.npz") == 0
+    one, two = np.load(tmp_path / "one.npz"), np.load(tmp_path / "two.npz")
+    assert sorted(one.files) == sorted(two.files)
+    for name in one.files:
+        np.testing.assert_array_equal(one[name], two[name])
+    assert one["positions"].shape[0] == 81
+
+
+def test_auto_spreads_only_obj_text_over_processes():
+    """Formatting OBJ text is the costly part of an export; .npz and .ply are copies."""
+    import skincli
+
+    cat = skincli.load(ROOT / "assets" / "cat")
+    assert parallel.export_jobs("auto", cat, ".npz", 5000) == 1
+    assert parallel.export_jobs("auto", cat, ".ply", 5000) == 1
+    assert parallel.export_jobs("auto", cat, ".obj", 5000) == parallel.available_cores()
+    assert parallel.export_jobs("auto", cat, ".obj", 10) == 1
