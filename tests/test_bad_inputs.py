@@ -25,7 +25,7 @@ from tests.conftest import ARM, ROOT
 BAD = ROOT / "tests" / "data" / "bad"
 MANIFEST = json.loads((BAD / "manifest.json").read_text())
 # Native rig parts replace one file of tests/data/arm; other files are rigs themselves.
-PART_OPTIONS = {".skel": "--skeleton", ".anim": "--animation-file", ".weights": "--weights",
+PART_OPTIONS = {".skel": "--skeleton-file", ".anim": "--animation-file", ".weights": "--weights",
                 ".obj": "--mesh"}
 PREVIOUS = b"an earlier export that must survive"
 
@@ -174,7 +174,7 @@ def load_case(entry):
     option = PART_OPTIONS.get(path.suffix)
     if option is None:
         return skincli.load(path)
-    part = {"--skeleton": "skeleton", "--animation-file": "animations", "--weights": "weights",
+    part = {"--skeleton-file": "skeleton", "--animation-file": "animations", "--weights": "weights",
             "--mesh": "mesh"}[option]
     return skincli.load(ARM, **{part: [path] if part == "animations" else path})
 
@@ -199,7 +199,7 @@ def test_check_lists_the_warnings_found_before_the_error(capsys):
     from skincli.cli import main
 
     skeleton, animation = BAD / "skel_quaternion_non_unit.skel", BAD / "anim_nan.anim"
-    status = main(["inspect", "--check", "--json", str(ARM), "--skeleton", str(skeleton),
+    status = main(["inspect", "--check", "--json", str(ARM), "--skeleton-file", str(skeleton),
                    "--animation-file", str(animation)])
     captured = capsys.readouterr()
     findings = json.loads(captured.out)["findings"]

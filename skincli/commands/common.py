@@ -10,10 +10,10 @@ import click
 from ..errors import SkincliError
 
 
-def rig_options(command=None, *, skeleton_option: str = "--skeleton"):
-    """RIG argument plus --mesh/--skeleton/--animation-file/--weights for native parts.
-    ``@rig_options(skeleton_option="--skeleton-file")`` renames the skeleton part's
-    option for commands whose --skeleton means something else (render: draw it)."""
+def rig_options(command=None, *, skeleton_option: str = "--skeleton-file"):
+    """RIG argument plus --mesh/--skeleton-file/--animation-file/--weights for native
+    parts. The skeleton part is --skeleton-file in every command, because --skeleton
+    means "draw the skeleton" where pictures are made."""
     if command is None:
         return functools.partial(rig_options, skeleton_option=skeleton_option)
     decorators = [
