@@ -1,0 +1,38 @@
+"""Loading a 1M-vertex skinned glTF: ``skincli.load`` of a GLB the benchmark writes
+with skincli's own writer into a temporary folder (a 1000 x 1000 vertex sheet, 2M
+triangles, 24 joints, 4 influences per vertex, one clip). Timed in this process after
+one untimed load, so the file is in the page cache and the readers are imported:
+the figure is parsing and building the rig, not the disk."""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+from bench import rigs
+from bench.report import Row
+from bench.timing import measure
+
+TARGET_SECONDS = 2.0
+
+
+def run(runs: int, quick: bool) -> list[Row]:
+    import skincli
+    from skincli.formats.gltf_write import write_glb
+
+    side = 300 if quick else 1000
+    rig = rigs.skinned_grid(side, side)
+    with tempfile.TemporaryDirectory(prefix="skincli-bench-") as folder:
+        path = Path(folder) / "grid.glb"
+        write_glb(rig, path)
+        size_mb = path.stat().st_size / 1e6
+        loaded = skincli.load(str(path))
+        if loaded.mesh.vertex_count != rig.mesh.vertex_count:
+            raise RuntimeError("the benchmark glTF did not load back whole")
+        timing = measure(lambda: skincli.load(str(path)), min(runs, 5))
+    vertices = rig.mesh.vertex_count
+    label = f"{vertices / 1e6:.2g}M" if vertices >= 1e6 else f"{vertices // 1000}k"
+    return [Row("loading", f"{label}-vertex glTF ({size_mb:.0f} MB, {len(rig.mesh.faces) / 1e6:.1f}M "
+                f"triangles) load", timing.median, "s", target=TARGET_SECONDS if not quick else None,
+                higher_is_better=False, note="skincli.load, file in the page cache",
+                median_s=timing.median, best_s=timing.best, runs=timing.runs)]

@@ -1,0 +1,175 @@
+"""Rendering cost at 640x480 over OSMesa: skincli's whole frame loop (sampling,
+skinning, floor shadow, draw, read-back: ``render_frames``) beside bare pyrender
+drawing the same skinned vertex arrays (sampling and skinning done beforehand, not
+timed), for the cat's walk and for a 300k-triangle mesh.
+
+Bare pyrender is what a user would write: ``OffscreenRenderer.render`` of a scene with
+the same camera, ambient light and three directional lights, and a new
+``pyrender.Mesh`` node per frame. Over OSMesa that draws into the window buffer, so it
+has no antialiasing; skincli's default has 4x multisampling, so it is also set beside
+pyrender's own 4x multisampled framebuffer (``RenderFlags.OFFSCREEN``, the path
+pyrender takes on EGL). Each figure: the mean ms/frame of one pass over the clip after
+a warm-up frame, median over several passes; configurations interleaved, so a busy
+machine slows them alike.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from bench import rigs
+from bench.report import Row, placeholder
+
+SIZE = (640, 480)
+TARGET_RATIO = 1.2  # skincli within 1.2x of bare pyrender
+TARGET_SHARE = 5.0  # sampling + skinning under 5% of frame time
+
+
+def plan_for(rig, frames: int, **settings):
+    from skincli.render import RenderOptions, plan_render
+    from skincli.sample import output_times
+
+    times = output_times(rig.clip(0), None, None, 1.0, True)[:frames]
+    return plan_render(rig, times, RenderOptions(size=SIZE, backend="osmesa", **settings))
+
+
+def skincli_pass(rig, plan) -> float:
+    """Seconds per frame of ``render_frames`` over the plan, after one warm-up draw."""
+    from skincli.render import render_frames, renderer_for
+
+    renderer = renderer_for(rig, plan)
+    try:
+        renderer.set_camera(plan.shot.poses[0])
+        renderer.draw(rig.mesh.vertices, rig.mesh.normals)  # compiles shaders, uploads
+        start = time.perf_counter()
+        for _ in render_frames(rig, plan, renderer):
+            pass
+        return (time.perf_counter() - start) / len(plan)
+    finally:
+        renderer.close()
+
+
+def bare_pass(rig, plan, positions, normals, multisampled: bool) -> float:
+    """Seconds per frame of bare pyrender drawing ``positions``/``normals`` (F, V, 3),
+    a new mesh node per frame, after one warm-up frame."""
+    import pyrender
+
+    from skincli.render import SKIN_COLOR, _add_lights, srgb_to_linear
+
+    renderer = pyrender.OffscreenRenderer(*SIZE)
+    scene = pyrender.Scene(bg_color=(0.925, 0.93, 0.94, 1.0), ambient_light=(0.16, 0.16, 0.17))
+    shot = plan.shot
+    camera = scene.add(pyrender.PerspectiveCamera(yfov=shot.yfov, aspectRatio=shot.aspect,
+                                                  znear=shot.znear, zfar=shot.zfar))
+    lights = _add_lights(pyrender, scene)
+    material = pyrender.MetallicRoughnessMaterial(
+        baseColorFactor=tuple(srgb_to_linear(SKIN_COLOR)) + (1.0,), metallicFactor=0.0,
+        roughnessFactor=0.7)
+    faces = rig.mesh.faces
+
+    def frame(node, i):
+        if node is not None:
+            scene.remove_node(node)
+        node = scene.add(pyrender.Mesh([pyrender.Primitive(
+            positions=positions[i], normals=normals[i], indices=faces, material=material)]))
+        pose = shot.poses[i]
+        scene.set_pose(camera, pose)
+        for light, offset in lights:
+            scene.set_pose(light, pose @ offset)
+        if multisampled:  # pyrender's own framebuffer path (4x MSAA), as on EGL
+            renderer._platform.make_current()
+            renderer._renderer.render(scene, pyrender.RenderFlags.OFFSCREEN)
+        else:
+            renderer.render(scene)
+        return node
+
+    try:
+        node = frame(None, 0)
+        start = time.perf_counter()
+        for i in range(len(positions)):
+            node = frame(node, i)
+        return (time.perf_counter() - start) / len(positions)
+    finally:
+        renderer.delete()
+
+
+def geometry_pass(rig, plan) -> float:
+    """Seconds per frame of sampling and skinning (positions and normals) alone, in
+    the chunks ``render_frames`` uses."""
+    from skincli.render import frame_geometry
+
+    start = time.perf_counter()
+    for _ in frame_geometry(rig, plan.times, plan.options):
+        pass
+    return (time.perf_counter() - start) / len(plan)
+
+
+def measure_rig(rig, frames: int, runs: int) -> dict[str, list[float]]:
+    """ms/frame samples of every configuration, passes interleaved."""
+    default = plan_for(rig, frames)
+    plain = plan_for(rig, frames, antialias=False)
+    positions, normals = rig.deform(rig.sample(default.times), normals=True)
+    configurations = {
+        "default": lambda: skincli_pass(rig, default),
+        "no-antialias": lambda: skincli_pass(rig, plain),
+        "bare": lambda: bare_pass(rig, default, positions, normals, False),
+        "bare-msaa": lambda: bare_pass(rig, default, positions, normals, True),
+        "geometry": lambda: geometry_pass(rig, default),
+    }
+    samples: dict[str, list[float]] = {name: [] for name in configurations}
+    for _ in range(runs):
+        for name, measure in configurations.items():
+            samples[name].append(measure() * 1000.0)
+    return samples
+
+
+def rows_for(label: str, samples: dict[str, list[float]], runs: int) -> list[Row]:
+    median = {name: float(np.median(values)) for name, values in samples.items()}
+    best = {name: float(np.min(values)) for name, values in samples.items()}
+    bare, msaa = median["bare"], median["bare-msaa"]
+
+    def row(config, title, baseline, baseline_name, note):
+        slowdown = median[config] / baseline
+        return Row("render", f"{label}: skincli {title}", median[config], "ms/frame",
+                   baseline, baseline_name, TARGET_RATIO * baseline, False,
+                   f"{slowdown:.2f}x bare's time{note}; target 1.2x",
+                   median[config] / 1000, best[config] / 1000, runs)
+
+    return [
+        row("default", "default (shadow, 4x AA)", bare, "bare pyrender, no AA",
+            "; pyrender over OSMesa draws without antialiasing"),
+        row("no-antialias", "--no-antialias (shadow)", bare, "bare pyrender, no AA", ""),
+        row("default", "default (shadow, 4x AA)", msaa, "bare pyrender, 4x MSAA",
+            "; both 4x multisampled"),
+    ]
+
+
+def share_row(samples: dict[str, list[float]], runs: int) -> Row:
+    """Sampling + skinning as a share of the default frame, per pass."""
+    shares = [100.0 * g / d for g, d in zip(samples["geometry"], samples["default"])]
+    geometry = float(np.median(samples["geometry"]))
+    return Row("render", "cat: sampling + skinning share of a default frame",
+               float(np.median(shares)), "%", target=TARGET_SHARE, higher_is_better=False,
+               note=f"{geometry:.2f} ms/frame of {float(np.median(samples['default'])):.1f}",
+               median_s=geometry / 1000, best_s=float(np.min(samples["geometry"])) / 1000,
+               runs=runs)
+
+
+def run(runs: int, quick: bool) -> list[Row]:
+    passes = min(runs, 3) if quick else min(runs, 5)
+    rows: list[Row] = []
+    cat = rigs.cat()
+    if cat is None:
+        rows += [placeholder("render", "cat 640x480 ms/frame", "ms/frame",
+                             note="assets/cat not built (make cat)")]
+    else:
+        samples = measure_rig(cat, 12 if quick else 48, passes)
+        rows += rows_for(f"cat ({len(cat.mesh.faces) // 1000}k triangles, walk)", samples, passes)
+        rows.append(share_row(samples, passes))
+    dense = rigs.bending_ellipsoid(5 if quick else 7)
+    samples = measure_rig(dense, 4 if quick else 12, passes)
+    rows += rows_for(f"{len(dense.mesh.faces) // 1000}k-triangle ellipsoid (2 joints)",
+                     samples, passes)
+    return rows
