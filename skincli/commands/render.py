@@ -133,10 +133,11 @@ def clip_times(loaded, animation, frames, fps, speed, loop, needs_clip: bool):
 @click.command("render")
 @rig_options(skeleton_option="--skeleton-file")
 @clip_options
-@click.option("--mode", type=click.Choice(["skin", "bind", "skeleton", "weights"]), default="skin",
-              show_default=True, help="skin: the animated mesh; bind: the rest mesh (one "
-              "frame unless --frames or --orbit); skeleton: the bones alone; weights: each "
-              "vertex coloured by its strongest joint.")
+@click.option("--mode", type=click.Choice(["skin", "bind", "skeleton", "weights", "distortion"]),
+              default="skin", show_default=True, help="skin: the animated mesh; bind: the rest "
+              "mesh (one frame unless --frames or --orbit); skeleton: the bones alone; weights: "
+              "each vertex coloured by its strongest joint; distortion: the change of surface "
+              "area against the rest pose (blue shrinks, white unchanged, red grows).")
 @click.option("--skeleton", "show_skeleton", is_flag=True,
               help="Draw the skeleton over the mesh (seen through it).")
 @skinning_options
@@ -179,10 +180,28 @@ def render_command(ctx, rig, mesh, skeleton, animation_files, weights, animation
     else:
         times, rate = clip_times(loaded, animation, frames, fps, speed, loop, needs_clip=mode != "bind")
     options = RenderOptions(
-        mode="skin" if mode == "weights" else mode, skeleton=show_skeleton,
+        mode="skin" if mode in ("weights", "distortion") else mode, skeleton=show_skeleton,
         skinning=skinning, max_influences=max_influences, animation=animation,
         interpolation=interp, loop=loop,
         **look_settings(size, view, background, floor, backend, antialias))
     if mode == "weights":
         options.vertex_colors = dominant_colors(loaded, max_influences)
+    if mode == "distortion":
+        show_distortion(loaded, options)
     write_frames(ctx, loaded, plan_render(loaded, times, options), output, rate, jobs)
+
+
+def show_distortion(rig, options) -> None:
+    """Set ``options`` to draw each vertex in the colour of its change of area (unlit,
+    shaped by the facing shade of ``skincli weights``) with the colour bar beside."""
+    from ..colormap import DIVERGING, colorbar
+    from ..distortion import TITLE, AreaColors, scale_labels
+    from ..errors import SkincliError
+    from .weights import FACING_SHADE
+
+    if rig.mesh is None:
+        raise SkincliError("has no mesh to show distortion on", rig.source, code="NO_MESH")
+    options.lit, options.facing_shade = False, FACING_SHADE
+    options.vertex_colors = AreaColors(rig.mesh.vertices, rig.mesh.faces)
+    bar = colorbar(options.size, TITLE, DIVERGING, scale_labels(), background=options.background)
+    options.overlays, options.reserve_right = [bar], options.size[0] - bar.box[1].start
