@@ -175,3 +175,25 @@ def test_default_is_the_bundled_cat_into_cat_compare_mp4(capsys, tmp_path, monke
     status, err = cli(capsys, "compare", "--frames", "0:1", "--size", "64x48", "--backend", "osmesa")
     assert status == 0, err
     assert (tmp_path / "cat-compare.mp4").stat().st_size > 0 and "wrote cat-compare.mp4" in err
+
+
+def test_an_error_mid_render_leaves_no_output_and_keeps_the_old_file(capsys, tmp_path, twist,
+                                                                     monkeypatch):
+    from skincli import render
+    from skincli.errors import SkincliError
+
+    out = tmp_path / "twist.mp4"
+    out.write_bytes(b"previous video")
+    real = render.render_frames
+
+    def failing(rig, plan, renderer=None):
+        frames = real(rig, plan, renderer)
+        yield next(frames)
+        yield next(frames)
+        raise SkincliError("the GPU caught fire", "twist", code="TEST")
+
+    monkeypatch.setattr(render, "render_frames", failing)
+    status, err = cli(capsys, "compare", twist, "-a", "twist", *LOOK, "-o", out)
+    assert status == 1 and "the GPU caught fire" in err
+    assert out.read_bytes() == b"previous video"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cache", "twist.mp4"]
