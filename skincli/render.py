@@ -479,7 +479,8 @@ def frame_geometry(rig, times: np.ndarray, options: RenderOptions, with_normals:
             if rig.skin is None:
                 raise SkincliError("has no skin: use --mode bind", rig.source, code="NO_SKIN")
             positions, normals = deform(rig.mesh, rig.skin, pose, options.skinning,
-                                        options.max_influences, with_normals=with_normals)
+                                        options.max_influences, with_normals=with_normals,
+                                        cache_dir=rig.source)
         yield positions, normals, pose.translations
 
 
