@@ -47,6 +47,7 @@ from ..errors import Findings, SkincliError
 from ..rig import (CUBICSPLINE, LINEAR, ROTATION, SCALE, STEP, TRANSLATION, Clip, Mesh,
                    MeshGroup, Rig, Skeleton, Skin, vertex_normals)
 from ..sample import key_interval
+from .text import read_bytes
 
 GLB_MAGIC = b"glTF"
 CHUNK_JSON, CHUNK_BIN = 0x4E4F534A, 0x004E4942
@@ -118,16 +119,7 @@ def _build_rig(doc: "_Document") -> Rig:
 def _parse_container(path: Path):
     """-> (JSON root dict, GLB BIN chunk bytes or None), from the file's content: a GLB
     starts with the magic "glTF", a .gltf with "{"."""
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise SkincliError("no such file", path, code="FILE_NOT_FOUND") from None
-    except IsADirectoryError:
-        raise SkincliError("is a folder, expected a file", path, code="FILE_NOT_FOUND") from None
-    except OSError as error:
-        raise SkincliError(f"cannot read: {error.strerror}", path, code="IO_ERROR") from None
-    if not data.strip():
-        raise SkincliError("file is empty", path, code="FILE_EMPTY")
+    data = read_bytes(path)
     if data[:4] == GLB_MAGIC:
         return _parse_glb(data, path)
     if path.suffix.lower() == ".glb" and not data.lstrip()[:1] == b"{":

@@ -13,8 +13,8 @@ import numpy as np
 from ..errors import SkincliError
 
 
-def read_text(path) -> str:
-    """The file as text, or a one-line error for missing, empty or binary files."""
+def read_bytes(path) -> bytes:
+    """The file's bytes, or a one-line error for missing, unreadable or empty files."""
     path = Path(path)
     try:
         data = path.read_bytes()
@@ -26,6 +26,12 @@ def read_text(path) -> str:
         raise SkincliError(f"cannot read: {error.strerror}", path, code="FILE_UNREADABLE") from None
     if not data.strip():
         raise SkincliError("file is empty", path, code="FILE_EMPTY")
+    return data
+
+
+def read_text(path) -> str:
+    """The file as text, or a one-line error for missing, empty or binary files."""
+    data = read_bytes(path)
     if b"\0" in data[:4096]:
         raise SkincliError("binary data where text was expected", path, code="FILE_NOT_TEXT")
     try:
