@@ -2,16 +2,18 @@
 with skincli's own writer into a temporary folder (a 1000 x 1000 vertex sheet, 2M
 triangles, 24 joints, 4 influences per vertex, one clip). Timed in this process after
 one untimed load, so the file is in the page cache and the readers are imported:
-the figure is parsing and building the rig, not the disk."""
+the figure is parsing and building the rig, not the disk. A second figure is a whole
+new process importing skincli and loading the file."""
 
 from __future__ import annotations
 
+import sys
 import tempfile
 from pathlib import Path
 
 from bench import rigs
 from bench.report import Row
-from bench.timing import measure
+from bench.timing import measure, measure_command
 
 TARGET_SECONDS = 2.0
 
@@ -30,9 +32,15 @@ def run(runs: int, quick: bool) -> list[Row]:
         if loaded.mesh.vertex_count != rig.mesh.vertex_count:
             raise RuntimeError("the benchmark glTF did not load back whole")
         timing = measure(lambda: skincli.load(str(path)), min(runs, 5))
+        fresh = measure_command([sys.executable, "-c", f"import skincli; skincli.load({str(path)!r})"],
+                                min(runs, 3))
     vertices = rig.mesh.vertex_count
     label = f"{vertices / 1e6:.2g}M" if vertices >= 1e6 else f"{vertices // 1000}k"
-    return [Row("loading", f"{label}-vertex glTF ({size_mb:.0f} MB, {len(rig.mesh.faces) / 1e6:.1f}M "
-                f"triangles) load", timing.median, "s", target=TARGET_SECONDS if not quick else None,
-                higher_is_better=False, note="skincli.load, file in the page cache",
-                median_s=timing.median, best_s=timing.best, runs=timing.runs)]
+    name = f"{label}-vertex glTF ({size_mb:.0f} MB, {len(rig.mesh.faces) / 1e6:.1f}M triangles) load"
+    target = None if quick else TARGET_SECONDS
+    return [Row("loading", name, timing.median, "s", target=target, higher_is_better=False,
+                note="skincli.load, file in the page cache", median_s=timing.median,
+                best_s=timing.best, runs=timing.runs),
+            Row("loading", f"{name} in a new process", fresh.median, "s", target=target,
+                higher_is_better=False, note="python -c 'import skincli; skincli.load(...)'",
+                median_s=fresh.median, best_s=fresh.best, runs=fresh.runs)]
