@@ -2,6 +2,8 @@
 differing where the methods differ (the twist rig's candy wrapper), written as one PNG or
 a video of the right length; the distortion view adds its colour bar."""
 
+import shutil
+
 import numpy as np
 import pytest
 
@@ -24,10 +26,13 @@ def cor_cache(tmp_path, monkeypatch):
 
 
 @pytest.fixture
-def twist():
+def twist(tmp_path):
+    """A copy of the twist rig: CoR caches its centres beside the rig, not in the repo."""
     if not TWIST.is_dir():
         pytest.skip("assets/twist is not built")
-    return TWIST
+    copy = tmp_path / "rig"
+    shutil.copytree(TWIST, copy, ignore=shutil.ignore_patterns(".skincli-cor-*"))
+    return copy
 
 
 def cli(capsys, *args):
@@ -196,4 +201,4 @@ def test_an_error_mid_render_leaves_no_output_and_keeps_the_old_file(capsys, tmp
     status, err = cli(capsys, "compare", twist, "-a", "twist", *LOOK, "-o", out)
     assert status == 1 and "the GPU caught fire" in err
     assert out.read_bytes() == b"previous video"
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["cache", "twist.mp4"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["rig", "twist.mp4"]
