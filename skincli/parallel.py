@@ -176,12 +176,17 @@ class _Worker:
     task: Any = None  # tag of the task it runs, None when idle
 
 
-def _serve(connection, setup, setup_args, environment) -> None:
-    """A worker's life: build its state, then run tasks until told to stop or the
-    parent goes away. Ctrl-C is the parent's to handle (it stops the workers)."""
+def _serve(connection, environment) -> None:
+    """A worker's life: build its state from the first message, then run tasks until
+    told to stop or the parent goes away. Ctrl-C is the parent's to handle (it stops the
+    workers)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     os.environ.update(environment)
     state, failed = None, None
+    try:
+        setup, setup_args = connection.recv()
+    except (EOFError, OSError):
+        return
     if setup is not None:
         try:
             state = setup(*setup_args)
@@ -228,18 +233,27 @@ class WorkerPool:
         try:
             for _ in range(count):
                 self._workers.append(self._start())
+            for worker in self._workers:  # all start importing before the first is sent this
+                self._send_setup(worker)
         except BaseException:
             self.terminate()
             raise
 
     def _start(self) -> _Worker:
         parent_end, child_end = self._context.Pipe()
-        process = self._context.Process(
-            target=_serve, args=(child_end, self._setup, self._setup_args, self._environment),
-            daemon=True, name="skincli-worker")
+        process = self._context.Process(target=_serve, args=(child_end, self._environment),
+                                         daemon=True, name="skincli-worker")
         process.start()
         child_end.close()
         return _Worker(process, parent_end)
+
+    def _send_setup(self, worker: _Worker) -> None:
+        """The setup goes through the worker's own pipe, not the start-up data: a worker
+        that dies while starting then shows as a closed pipe, never a blocked start."""
+        try:
+            worker.connection.send((self._setup, self._setup_args))
+        except (BrokenPipeError, OSError):
+            pass  # its first task is reported lost
 
     @property
     def size(self) -> int:
@@ -293,6 +307,7 @@ class WorkerPool:
         worker.connection.close()
         index = self._workers.index(worker)
         self._workers[index] = self._start()
+        self._send_setup(self._workers[index])
         self.replaced += 1
         how = f"killed by signal {-code}" if code is not None and code < 0 else f"exit status {code}"
         return Outcome(tag, "lost", f"a worker process died ({how})")

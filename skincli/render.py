@@ -691,7 +691,7 @@ class Renderer:
         self._unlit: set[int] = set()
         self._in_front: set[int] = set()
         _patch_renderer(self._offscreen._renderer, self._unlit, self._in_front, samples)
-        self.scene = pr.Scene(bg_color=self.background + (1.0,), ambient_light=(0.16, 0.16, 0.17))
+        self.scene = _ordered_scene(pr)(bg_color=self.background + (1.0,), ambient_light=(0.16, 0.16, 0.17))
         self._camera = pr.PerspectiveCamera(yfov=0.6, aspectRatio=self.size[0] / self.size[1])
         self._camera_node = self.scene.add(self._camera)
         self._lights = _add_lights(pr, self.scene)
@@ -865,6 +865,34 @@ class Renderer:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def _ordered_scene(pr):
+    """A pyrender Scene class that lists its mesh and light nodes in the order they were
+    added. pyrender keeps nodes in sets, ordered by memory address, so the order it drew
+    transparent meshes at equal distances (the skeleton, the shadow) and summed the lights
+    changed from one run to the next, and with it some pixels; now every run (and every
+    --jobs worker) draws the same picture."""
+
+    class OrderedScene(pr.Scene):
+        def add_node(self, node, parent_node=None):
+            order = self.__dict__.setdefault("_added", {})
+            order.setdefault(node, len(order))
+            return super().add_node(node, parent_node)
+
+        def _in_order(self, nodes):
+            return sorted(nodes, key=self.__dict__.get("_added", {}).__getitem__)
+
+        @property
+        def mesh_nodes(self):
+            return self._in_order(self._mesh_nodes)
+
+        @property
+        def light_nodes(self):
+            return self._in_order(self._point_light_nodes | self._spot_light_nodes
+                                  | self._directional_light_nodes)
+
+    return OrderedScene
 
 
 class _DynamicTexture:

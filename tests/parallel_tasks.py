@@ -38,3 +38,8 @@ def slow_echo(state, item):
     if marker:
         return exit_once(state, marker, value)
     return value
+
+
+def setup_exits():
+    """A worker that dies while setting up, every time."""
+    os._exit(4)

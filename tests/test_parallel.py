@@ -122,8 +122,53 @@ def test_ordered_raises_a_task_error_in_the_caller():
             list(ordered(pool, parallel_tasks.fail_at, range(6), window=2))
 
 
+def test_workers_that_die_while_starting_end_in_an_error_not_a_hang():
+    from tests import parallel_tasks
+
+    with WorkerPool(2, parallel_tasks.setup_exits) as pool:
+        with pytest.raises(parallel.WorkerError, match="died"):
+            list(ordered(pool, parallel_tasks.add, range(4), window=2, retries=1))
+
+
 # ----------------------------------------------------------------------------------------
 # render --jobs
+
+
+def test_the_scene_lists_meshes_and_lights_in_the_order_they_were_added(arm_rig):
+    """pyrender keeps nodes in sets, ordered by memory address: the order transparent
+    layers were drawn and lights summed, and so some pixels, changed between processes.
+    The renderer's scene lists them in the order they were added, the same everywhere."""
+    from skincli.render import RenderOptions, plan_render, renderer_for
+
+    options = RenderOptions(size=(32, 24), backend="osmesa", animation="bend", skeleton=True)
+    plan = plan_render(arm_rig, np.linspace(0, 1, 2), options)
+    with renderer_for(arm_rig, plan) as renderer:
+        scene = renderer.scene
+        added = list(scene._added)
+        meshes = [n for n in added if n in scene._mesh_nodes]
+        lights = [n for n, _ in renderer._lights]
+        assert list(scene.mesh_nodes) == meshes and len(meshes) == 3  # mesh, skeleton, shadow
+        assert list(scene.light_nodes) == lights and len(lights) == 3
+
+
+def test_separate_processes_draw_the_same_bytes(shared):
+    """Four worker processes (each its own memory layout) render a BVH skeleton over the
+    soft shadow, the case where the order once changed the pictures."""
+    import skincli
+    from skincli.render import RenderOptions, plan_render
+
+    rig = skincli.load(shared / "fixtures" / "bvh" / "cmu_12_01_walk.bvh")
+    options = RenderOptions(size=(64, 48), backend="osmesa", mode="skeleton")
+    plan = plan_render(rig, np.linspace(1.6, 1.7, 4), options)
+    with WorkerPool(4, parallel._render_setup, (rig, plan)) as pool:
+        for worker in range(4):
+            pool.submit(worker, parallel._render_part, slice(0, 4))
+        outcomes = []
+        while len(outcomes) < 4:
+            outcomes += pool.wait(30)
+    assert all(o.status == "done" for o in outcomes)
+    for other in outcomes[1:]:
+        np.testing.assert_array_equal(outcomes[0].value, other.value)
 
 
 @pytest.mark.slow

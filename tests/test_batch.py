@@ -1,0 +1,360 @@
+"""skincli batch: a small job list (3 rigs x 2 clips: the native arm, the Fox glTF and a
+BVH walk) on the local process pool and on a Dask LocalCluster of two workers gives the
+same PNG bytes and the same video frames as running each job with `skincli render`; a
+worker killed mid-part costs only that part; a rerun renders nothing; bad rows fail
+alone. Tiny pictures (64x48) and few frames: the machine has two cores."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from skincli import batch as batch_module
+from skincli.cli import main
+from tests.conftest import ARM, ROOT, SHARED
+
+TWIST = ROOT / "assets" / "twist"
+FOX = SHARED / "fixtures" / "gltf" / "Fox.glb"
+WALK = SHARED / "fixtures" / "bvh" / "cmu_12_01_walk.bvh"
+SIZE = "64x48"
+
+# name -> (rig, the job's own columns); outputs ending in / are PNG folders.
+ARM_JOBS = {
+    "arm-bend": (ARM, {"animation": "bend", "fps": "40", "output": "arm-bend/"}),  # 41 frames: 2 parts
+    "arm-wave": (ARM, {"animation": "wave", "output": "arm-wave.mp4", "skeleton": "true"}),
+}
+TWIST_JOBS = {
+    "twist-twist": (TWIST, {"animation": "twist", "frames": "0:12", "output": "twist.gif"}),
+    "twist-bend": (TWIST, {"animation": "bend", "frames": "0:6", "fps": "48", "output": "twist-bend/",
+                           "skinning": "dqs", "camera": "side"}),
+}
+SHARED_JOBS = {
+    "fox-survey": (FOX, {"animation": "Survey", "frames": "0:6", "output": "fox-survey/"}),
+    "fox-walk": (FOX, {"animation": "Walk", "frames": "0:8", "output": "fox-walk.mp4",
+                       "floor": "grid"}),
+    "bvh-start": (WALK, {"frames": "0:40", "output": "bvh-start/"}),  # 41 frames: 2 parts
+    "bvh-later": (WALK, {"frames": "200:212", "output": "bvh-later.mp4", "camera": "front"}),
+}
+
+
+def needs_dask():
+    pytest.importorskip("distributed", reason="Dask distributed (skincli[dask]) is not installed")
+
+
+def write_csv(path: Path, jobs: dict) -> Path:
+    columns = ["name", "rig"] + sorted({k for _, cols in jobs.values() for k in cols})
+    with open(path, "w", newline="") as stream:
+        writer = csv.DictWriter(stream, columns)
+        writer.writeheader()
+        for name, (rig, cols) in jobs.items():
+            writer.writerow({"name": name, "rig": str(rig), **cols})
+    return path
+
+
+def write_jsonl(path: Path, jobs: dict) -> Path:
+    lines = [json.dumps({"name": name, "rig": str(rig), **cols}) for name, (rig, cols) in jobs.items()]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def render_by_hand(jobs: dict, folder: Path) -> None:
+    """Each job with `skincli render`, its columns written out as options by hand."""
+    for name, (rig, cols) in jobs.items():
+        arguments = ["-q", "render", str(rig), "--size", SIZE]
+        for key, value in cols.items():
+            if key == "output":
+                continue
+            arguments += [f"--{key}"] if value == "true" else [f"--{key}", value]
+        output = cols["output"]
+        target = str(folder / output) + ("/" if output.endswith("/") else "")
+        assert main(arguments + ["-o", target]) == 0, name
+
+
+def run_batch(job_list: Path, outdir: Path, *options) -> int:
+    return main(["batch", str(job_list), "-o", str(outdir), "-D", f"size={SIZE}", "--quiet",
+                 *map(str, options)])
+
+
+def report(outdir: Path) -> dict:
+    return json.loads((outdir / "report.json").read_text())
+
+
+def video_frames(path: Path) -> np.ndarray:
+    import imageio.v3 as iio
+
+    return np.stack(list(iio.imiter(path)))
+
+
+def assert_same_outputs(jobs: dict, batch_dir: Path, reference: Path) -> None:
+    for name, (_, cols) in jobs.items():
+        output = cols["output"]
+        ours, theirs = batch_dir / output, reference / output
+        if output.endswith("/"):
+            files = sorted(p.name for p in theirs.iterdir())
+            assert sorted(p.name for p in ours.iterdir()) == files, name
+            for file in files:
+                assert (ours / file).read_bytes() == (theirs / file).read_bytes(), f"{name}/{file}"
+        elif output.endswith(".mp4"):
+            mine, expected = video_frames(ours), video_frames(theirs)
+            assert len(mine) == len(expected), name
+            np.testing.assert_array_equal(mine, expected, err_msg=name)
+        else:
+            assert ours.read_bytes() == theirs.read_bytes(), name
+
+
+def assert_nothing_partial(outdir: Path) -> None:
+    leftovers = [p for p in outdir.rglob("*") if "partial" in p.name or batch_module.PARTS in p.parts]
+    assert leftovers == []
+
+
+@pytest.fixture(scope="module")
+def references(tmp_path_factory):
+    """Every job of this file rendered by hand once, shared by the tests."""
+    folder = tmp_path_factory.mktemp("by-hand")
+    render_by_hand({**ARM_JOBS, **TWIST_JOBS}, folder)
+    if SHARED.is_dir():
+        render_by_hand(SHARED_JOBS, folder)
+    return folder
+
+
+# ----------------------------------------------------------------------------------------
+# Same results as by hand
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("engine", ["local", "dask"])
+def test_batch_matches_rendering_each_job_by_hand(tmp_path, references, engine, shared):
+    """3 rigs x 2 clips, one of them glTF and one BVH; CSV for one engine, JSON Lines for
+    the other."""
+    if engine == "dask":
+        needs_dask()
+    jobs = {**ARM_JOBS, **SHARED_JOBS}
+    writer = write_csv if engine == "local" else write_jsonl
+    job_list = writer(tmp_path / ("jobs.csv" if engine == "local" else "jobs.jsonl"), jobs)
+    outdir = tmp_path / "out"
+    assert run_batch(job_list, outdir, "--engine", engine, "--workers", 2) == 0
+    summary = report(outdir)["summary"]
+    assert summary["done"] == len(jobs) and summary["failed"] == 0
+    assert_same_outputs(jobs, outdir, references)
+    assert_nothing_partial(outdir)
+    manifest = json.loads((outdir / "manifest.json").read_text())["jobs"]
+    for name, (_, cols) in jobs.items():
+        entry = manifest[name]
+        assert entry["state"] == "done"
+        for output, sha in entry["outputs"].items():
+            assert batch_module.file_sha256(outdir / output) == sha
+            assert output.startswith(cols["output"].rstrip("/"))
+
+
+@pytest.mark.slow
+def test_other_outputs_and_options_match_by_hand_too(tmp_path, references):
+    """A GIF, dual-quaternion skinning and a side view on the twist rig (no ../shared)."""
+    job_list = write_csv(tmp_path / "jobs.csv", TWIST_JOBS)
+    assert run_batch(job_list, tmp_path / "out", "--workers", 2) == 0
+    assert_same_outputs(TWIST_JOBS, tmp_path / "out", references)
+
+
+# ----------------------------------------------------------------------------------------
+# Losing a worker, resuming, rerunning
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("engine", ["local", "dask"])
+def test_a_worker_killed_mid_part_costs_only_that_part(tmp_path, references, engine, monkeypatch):
+    """The first part rendered ends its worker process abruptly, once (a marker file
+    says it happened); the part runs again elsewhere and every output is right."""
+    if engine == "dask":
+        needs_dask()
+    marker = tmp_path / "killed"
+    monkeypatch.setenv(batch_module.EXIT_VARIABLE, str(marker))
+    jobs = {**ARM_JOBS, **TWIST_JOBS}
+    job_list = write_csv(tmp_path / "jobs.csv", jobs)
+    outdir = tmp_path / "out"
+    assert run_batch(job_list, outdir, "--engine", engine, "--workers", 2) == 0
+    assert marker.exists()
+    result = report(outdir)
+    assert result["summary"]["done"] == len(jobs)
+    assert sum(job["retried"] for job in result["jobs"]) == 1
+    assert_same_outputs(jobs, outdir, references)
+    assert_nothing_partial(outdir)
+
+
+def test_a_part_that_keeps_killing_its_worker_fails_its_job_after_the_retries(tmp_path, monkeypatch):
+    monkeypatch.setenv(batch_module.EXIT_VARIABLE, f"{tmp_path / 'killed'}:10")
+    job_list = write_csv(tmp_path / "jobs.csv", {"arm-wave": ARM_JOBS["arm-wave"]})
+    outdir = tmp_path / "out"
+    assert run_batch(job_list, outdir, "--workers", 1, "--retries", 1) == 1
+    (job,) = report(outdir)["jobs"]
+    assert job["state"] == "failed" and job["retried"] == 2
+    assert "worker process died" in job["error"] and "tried 2 times" in job["error"]
+    assert len(list(tmp_path.glob("killed*"))) == 2
+    assert not (outdir / "arm-wave.mp4").exists()
+    assert_nothing_partial(outdir)
+
+
+@pytest.mark.slow
+def test_rerunning_a_finished_batch_renders_nothing_and_redoes_what_changed(tmp_path, references):
+    jobs = {**ARM_JOBS, **TWIST_JOBS}
+    job_list = write_csv(tmp_path / "jobs.csv", jobs)
+    outdir = tmp_path / "out"
+    assert run_batch(job_list, outdir, "--workers", 2) == 0
+    written = {p: p.stat().st_mtime_ns for p in outdir.rglob("*") if p.is_file() and p.suffix != ".json"}
+
+    assert run_batch(job_list, outdir, "--workers", 2) == 0
+    again = report(outdir)
+    assert again["summary"]["skipped"] == len(jobs) and again["summary"]["frames_rendered"] == 0
+    assert {p: p.stat().st_mtime_ns for p in written} == written  # nothing rewritten
+
+    # A frame deleted, another job's parameters changed: those two run, the rest skip.
+    (outdir / "arm-bend" / "0007.png").unlink()
+    changed = dict(jobs)
+    changed["twist-twist"] = (TWIST, {**TWIST_JOBS["twist-twist"][1], "frames": "0:10"})
+    write_csv(job_list, changed)
+    assert run_batch(job_list, outdir, "--workers", 2) == 0
+    states = {job["name"]: job["state"] for job in report(outdir)["jobs"]}
+    assert states == {"arm-bend": "done", "arm-wave": "skipped", "twist-twist": "done",
+                      "twist-bend": "skipped"}
+    assert_same_outputs(ARM_JOBS, outdir, references)
+    assert len(video_frames(outdir / "twist.gif")) == 11
+
+
+def test_parts_left_by_an_interrupted_run_are_not_rendered_again(tmp_path, references):
+    """A part file already in the job's parts folder (from a run that stopped) is used
+    as it is: here it holds marked frames, which show up in the output."""
+    job_list = write_csv(tmp_path / "jobs.csv", {"arm-bend": ARM_JOBS["arm-bend"]})
+    outdir = tmp_path / "out"
+    (job,) = batch_module.read_jobs(job_list, {"size": SIZE})
+    batch_module.prepare([job], tmp_path, outdir)
+    parts = outdir / batch_module.PARTS / job.key[:24]
+    parts.mkdir(parents=True)
+    marked = np.full((32, 48, 64, 3), 7, np.uint8)
+    np.save(parts / "000000-000032.npy", marked)
+    assert run_batch(job_list, outdir, "--workers", 1) == 0
+    result = report(outdir)["jobs"][0]
+    assert result["frames"] == 41 and result["frames_rendered"] == 9
+    from PIL import Image
+
+    assert (np.asarray(Image.open(outdir / "arm-bend" / "0031.png")) == 7).all()
+    ours = (outdir / "arm-bend" / "0032.png").read_bytes()
+    assert ours == (references / "arm-bend" / "0032.png").read_bytes()
+    assert_nothing_partial(outdir)
+
+
+# ----------------------------------------------------------------------------------------
+# Bad rows, the report
+
+
+def test_bad_rows_fail_alone_with_their_first_error_line(tmp_path, capsys):
+    job_list = tmp_path / "jobs.jsonl"
+    rows = [
+        {"name": "good", "rig": str(ARM), "animation": "wave", "output": "good.gif"},
+        {"name": "missing", "rig": "no/such/rig", "output": "missing.mp4"},
+        {"name": "unknown", "rig": str(ARM), "colour": "red", "output": "unknown.mp4"},
+        {"name": "bad-size", "rig": str(ARM), "size": "huge", "output": "bad-size.mp4"},
+        {"name": "clip", "rig": str(ARM), "animation": "dance", "output": "clip.mp4"},
+        {"name": "dupe", "rig": str(ARM), "output": "good.gif"},
+    ]
+    job_list.write_text("\n".join(json.dumps(r) for r in rows) + "\n{not json\n")
+    outdir = tmp_path / "out"
+    code = main(["batch", str(job_list), "-o", str(outdir), "--quiet", "--workers", "1",
+                 "-D", "size=32x24"])
+    captured = capsys.readouterr()
+    assert code == 1 and "skincli: error:" in captured.err and "6 of 7 jobs failed" in captured.err
+    errors = {job["name"]: job["error"] for job in report(outdir)["jobs"]}
+    assert errors["good"] is None and (outdir / "good.gif").is_file()
+    assert "no such file" in errors["missing"] and "no/such/rig" in errors["missing"]
+    assert "unknown column 'colour'" in errors["unknown"]
+    assert "--size" in errors["bad-size"] and "huge" in errors["bad-size"]
+    assert "dance" in errors["clip"]
+    assert "same output" in errors["dupe"] and "line 1" in errors["dupe"]
+    assert "line 7" in errors["job-7"] and "not JSON" in errors["job-7"]
+    # The table on stdout names each job and its state, the first error line for failures.
+    for name in errors:
+        assert name in captured.out
+    assert "unknown column 'colour'" in captured.out
+    assert not any(p.name.endswith(".mp4") for p in outdir.iterdir())
+
+
+def test_columns_become_the_commands_options(tmp_path):
+    """Flags take true/false, repeated options a list, paths are the job list's."""
+    command = batch_module.command_of("render")
+    fields = {"rig": "rigs/arm", "loop": "yes", "antialias": False, "skeleton": "0",
+              "animation-file": ["a.anim", "b.anim"], "max-influences": 2, "camera": "side"}
+    arguments, paths = batch_module.command_arguments(command, "render", fields, tmp_path)
+    assert arguments[0] == str(tmp_path / "rigs" / "arm")
+    assert "--loop" in arguments and "--no-antialias" in arguments and "--skeleton" not in arguments
+    files = [arguments[i + 1] for i, a in enumerate(arguments) if a == "--animation-file"]
+    assert files == [str(tmp_path / "a.anim"), str(tmp_path / "b.anim")]
+    assert arguments[arguments.index("--max-influences") + 1] == "2"
+    assert [given for given, _ in paths] == ["rigs/arm", "a.anim", "b.anim"]
+    with pytest.raises(batch_module.SkincliError, match="did you mean max-influences"):
+        batch_module.command_arguments(command, "render", {"max-influence": 2}, tmp_path)
+    with pytest.raises(batch_module.SkincliError, match="cannot be set per job"):
+        batch_module.command_arguments(command, "render", {"jobs": 2}, tmp_path)
+
+
+def test_csv_rows_skip_comments_and_take_defaults(tmp_path):
+    job_list = tmp_path / "jobs.csv"
+    job_list.write_text("name,size,fps\n# a comment row\na,,30\n\nb,64x48,\nc,1,2,3\n")
+    jobs = batch_module.read_jobs(job_list, {"size": "32x24", "loop": "true"})
+    assert [j.place for j in jobs] == ["line 3", "line 5", "line 6"]
+    assert jobs[0].fields == {"name": "a", "size": "32x24", "fps": "30", "loop": "true"}
+    assert jobs[1].fields == {"name": "b", "size": "64x48", "loop": "true"}
+    assert "header names 3 columns" in jobs[2].error
+
+
+def test_input_hash_follows_the_rig_files_bytes(tmp_path):
+    import shutil
+
+    rig = tmp_path / "arm"
+    shutil.copytree(ARM, rig)
+    job_list = write_csv(tmp_path / "jobs.csv", {"a": (rig, {"output": "a.mp4"})})
+
+    def key():
+        (job,) = batch_module.read_jobs(job_list)
+        batch_module.prepare([job], tmp_path, tmp_path / "out")
+        return job.key
+
+    first = key()
+    assert key() == first
+    weights = next(rig.glob("*.weights"))
+    weights.write_text(weights.read_text() + "\n")
+    assert key() != first
+
+
+def test_a_second_batch_on_the_same_folder_is_refused(tmp_path, capsys):
+    outdir = tmp_path / "out"
+    outdir.mkdir()
+    job_list = write_csv(tmp_path / "jobs.csv", {"arm-wave": ARM_JOBS["arm-wave"]})
+    with batch_module._locked(outdir):
+        assert run_batch(job_list, outdir) == 1
+    assert "another skincli batch" in capsys.readouterr().err
+
+
+def test_progress_reports_jobs_frames_rate_and_time_left(tmp_path, capsys):
+    job_list = write_csv(tmp_path / "jobs.csv", {"arm-wave": ARM_JOBS["arm-wave"]})
+    assert main(["batch", str(job_list), "-o", str(tmp_path / "out"), "--workers", "1",
+                 "-D", "size=32x24"]) == 0
+    captured = capsys.readouterr()
+    last = [line for line in captured.err.splitlines() if line.startswith("batch:")][-1]
+    assert "jobs 1/1" in last and "frames 3" in last and "frames/s" in last and "left" in last
+    assert "1 done, 0 skipped, 0 failed of 1 jobs" in captured.out
+
+
+def test_dask_needs_the_engine_option_for_a_scheduler(tmp_path, capsys):
+    job_list = write_csv(tmp_path / "jobs.csv", {"arm-wave": ARM_JOBS["arm-wave"]})
+    assert main(["batch", str(job_list), "-o", str(tmp_path), "--scheduler", "tcp://x:1"]) == 2
+    assert "--engine dask" in capsys.readouterr().err
+
+
+def test_report_for_a_rig_without_mesh_says_skeleton(tmp_path, shared):
+    """A BVH renders its skeleton (render's own note is not printed under batch)."""
+    job_list = write_csv(tmp_path / "jobs.csv", {"bvh": (WALK, {"frames": "0:2", "output": "b.gif"})})
+    assert run_batch(job_list, tmp_path / "out", "--workers", 1) == 0
+    assert report(tmp_path / "out")["jobs"][0]["frames"] == 3
+    assert os.path.getsize(tmp_path / "out" / "b.gif") > 0
