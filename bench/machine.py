@@ -66,6 +66,17 @@ def git_commit(root: Path) -> str | None:
     return result.stdout.strip() or None
 
 
+def uncommitted(root: Path) -> list[str] | None:
+    """skincli source files that differ from the commit (the tree is shared while
+    others work in it): the figures measured them as they were."""
+    try:
+        result = subprocess.run(["git", "status", "--porcelain", "--", "skincli"], cwd=root,
+                                capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    return [line[3:] for line in result.stdout.splitlines()]
+
+
 def describe(root: Path) -> dict:
     """CPU, cores, memory, OS, library versions, date and load (the machine may be
     shared: a high load average means the figures are pessimistic)."""
@@ -83,5 +94,6 @@ def describe(root: Path) -> dict:
         "numpy": numpy.__version__,
         **numba_description(),
         "commit": git_commit(root),
+        "uncommitted": uncommitted(root),
         "load_average_at_start": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
     }
