@@ -84,6 +84,7 @@ class Job:
     number: int  # 1-based position in the list
     place: str  # "line N" of the job list
     fields: dict  # column -> value, defaults included; unset columns absent
+    defaulted: set = field(default_factory=set)  # columns whose value is a default
     name: str = ""
     command: str = "render"
     output: str = ""  # relative to OUTDIR, as written
@@ -115,9 +116,9 @@ def read_jobs(path, defaults: dict | None = None) -> list[Job]:
     defaults = {normal_key(k): v for k, v in (defaults or {}).items()}
     jobs = []
     for number, (line, values, error) in enumerate(rows, start=1):
-        fields = dict(defaults)
-        fields.update({k: v for k, v in (values or {}).items() if not _unset(v)})
-        jobs.append(Job(number, f"line {line}", fields, error=error))
+        own = {k: v for k, v in (values or {}).items() if not _unset(v)}
+        jobs.append(Job(number, f"line {line}", {**defaults, **own}, set(defaults) - set(own),
+                        error=error))
     if not jobs:
         raise SkincliError("the job list has no jobs", path, code="BATCH_EMPTY")
     return jobs
@@ -221,7 +222,7 @@ def _prepare(job: Job, base: Path, outdir: Path, digests: dict) -> None:
     if Path(job.output).is_absolute() or ".." in Path(job.output).parts:
         raise SkincliError(f"output {job.output!r} must be a name inside OUTDIR (relative, no ..)")
     command = command_of(job.command)
-    arguments, paths = command_arguments(command, job.command, fields, base)
+    arguments, paths = command_arguments(command, job.command, fields, base, job.defaulted)
     target = str(outdir / job.output) + ("/" if job.output.endswith("/") else "")
     job.arguments = arguments + ["-o", target] + (["--jobs", "1"] if job.command == "export" else [])
     # Bad option values fail here, before any worker starts.
@@ -256,10 +257,12 @@ def command_of(name: str) -> click.Command:
     return cli.get_command(None, name)
 
 
-def command_arguments(command: click.Command, name: str, fields: dict, base: Path):
+def command_arguments(command: click.Command, name: str, fields: dict, base: Path,
+                      defaulted=frozenset()):
     """(arguments, input paths as [(as given, resolved)]) for ``skincli NAME`` from a
     job's columns. Flags take true/false (yes/no, 1/0); options that repeat take a JSON
-    list or values separated by ';'."""
+    list or values separated by ';'. A default (a column in ``defaulted``) that is no
+    option of this command is left out (-D size=... and an export job)."""
     table = {}
     for param in command.params:
         if isinstance(param, click.Option):
@@ -288,6 +291,8 @@ def command_arguments(command: click.Command, name: str, fields: dict, base: Pat
             continue
         if key in RESERVED:
             raise SkincliError(f"column {key!r} cannot be set per job: {RESERVED[key]}")
+        if key not in table and key in defaulted:
+            continue
         if key not in table:
             close = difflib.get_close_matches(key, list(table), n=3, cutoff=0.6)
             hint = f"; did you mean {', '.join(close)}?" if close else ""

@@ -176,11 +176,17 @@ class _Worker:
     task: Any = None  # tag of the task it runs, None when idle
 
 
+def _stopped(signum, frame):
+    raise SystemExit(128 + signum)
+
+
 def _serve(connection, environment) -> None:
     """A worker's life: build its state from the first message, then run tasks until
     told to stop or the parent goes away. Ctrl-C is the parent's to handle (it stops the
     workers)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # Being stopped unwinds the task, so its writers remove their temporary files.
+    signal.signal(signal.SIGTERM, _stopped)
     os.environ.update(environment)
     state, failed = None, None
     try:

@@ -152,11 +152,25 @@ def test_batch_matches_rendering_each_job_by_hand(tmp_path, references, engine, 
 
 
 @pytest.mark.slow
-def test_other_outputs_and_options_match_by_hand_too(tmp_path, references):
-    """A GIF, dual-quaternion skinning and a side view on the twist rig (no ../shared)."""
-    job_list = write_csv(tmp_path / "jobs.csv", TWIST_JOBS)
+def test_other_outputs_commands_and_options_match_by_hand_too(tmp_path, references):
+    """A GIF, dual-quaternion skinning and a side view on the twist rig (no ../shared),
+    a weights picture and an export, each beside the same command run by hand."""
+    jobs = {**TWIST_JOBS,
+            "weights": (TWIST, {"command": "weights", "dominant": "true", "output": "weights.png"}),
+            "export": (TWIST, {"command": "export", "animation": "bend", "frames": "0:4",
+                               "skinning": "dqs", "output": "bend.npz"})}
+    job_list = write_csv(tmp_path / "jobs.csv", jobs)
     assert run_batch(job_list, tmp_path / "out", "--workers", 2) == 0
     assert_same_outputs(TWIST_JOBS, tmp_path / "out", references)
+    hand = tmp_path / "hand"
+    assert main(["-q", "weights", str(TWIST), "--dominant", "--size", SIZE, "-o", str(hand / "w.png")]) == 0
+    assert (tmp_path / "out" / "weights.png").read_bytes() == (hand / "w.png").read_bytes()
+    assert main(["-q", "export", str(TWIST), "--animation", "bend", "--frames", "0:4",
+                 "--skinning", "dqs", "-o", str(hand / "bend.npz")]) == 0
+    ours, theirs = np.load(tmp_path / "out" / "bend.npz"), np.load(hand / "bend.npz")
+    assert sorted(ours.files) == sorted(theirs.files)
+    for name in ours.files:
+        np.testing.assert_array_equal(ours[name], theirs[name])
 
 
 # ----------------------------------------------------------------------------------------
@@ -221,6 +235,57 @@ def test_rerunning_a_finished_batch_renders_nothing_and_redoes_what_changed(tmp_
                       "twist-bend": "skipped"}
     assert_same_outputs(ARM_JOBS, outdir, references)
     assert len(video_frames(outdir / "twist.gif")) == 11
+
+
+def _processes_with(tag: str) -> list[int]:
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                if tag.encode() in (entry / "environ").read_bytes():
+                    found.append(int(entry.name))
+            except OSError:
+                pass
+    return found
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_the_workers_and_a_rerun_finishes_from_the_parts(tmp_path, references):
+    import signal
+    import subprocess
+    import sys
+    import time
+    import uuid
+
+    job_list = write_csv(tmp_path / "jobs.csv", {"long": (ARM, {"animation": "bend", "fps": "400",
+                                                                "output": "long.mp4"})})
+    outdir = tmp_path / "out"
+    tag = uuid.uuid4().hex
+    env = {**os.environ, "PYOPENGL_PLATFORM": "osmesa", "SKINCLI_TEST_TAG": tag}
+    command = [str(Path(sys.executable).with_name("skincli")), "batch", str(job_list), "-o", str(outdir),
+               "-D", f"size={SIZE}", "--workers", "2"]
+    process = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               text=True, start_new_session=True)
+    deadline = time.monotonic() + 60
+    while not list(outdir.glob(f"{batch_module.PARTS}/*/*.npy")) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    os.killpg(process.pid, signal.SIGINT)  # a terminal's Ctrl-C
+    _, err = process.communicate(timeout=60)
+    assert process.returncode == 130 and "interrupted" in err and "Traceback" not in err
+    deadline = time.monotonic() + 10
+    while _processes_with(tag) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert _processes_with(tag) == []
+    assert sorted(p.name for p in outdir.iterdir()) == [".skincli-batch.lock", batch_module.PARTS,
+                                                       "manifest.json"]
+    manifest = json.loads((outdir / "manifest.json").read_text())
+    assert manifest["jobs"]["long"]["state"] == "interrupted"
+
+    assert run_batch(job_list, outdir, "--workers", 2) == 0
+    (job,) = report(outdir)["jobs"]
+    assert job["state"] == "done" and job["frames"] == 401 and job["frames_rendered"] < 401
+    assert len(video_frames(outdir / "long.mp4")) == 401
+    assert_nothing_partial(outdir)
 
 
 def test_parts_left_by_an_interrupted_run_are_not_rendered_again(tmp_path, references):
@@ -358,3 +423,38 @@ def test_report_for_a_rig_without_mesh_says_skeleton(tmp_path, shared):
     assert run_batch(job_list, tmp_path / "out", "--workers", 1) == 0
     assert report(tmp_path / "out")["jobs"][0]["frames"] == 3
     assert os.path.getsize(tmp_path / "out" / "b.gif") > 0
+
+
+@pytest.mark.slow
+def test_a_scheduler_and_workers_started_with_the_dask_commands(tmp_path, references):
+    """docs/batch.md's cluster recipe on loopback: `dask scheduler`, `dask worker ...
+    --nworkers 2 --nthreads 1`, then `skincli batch --engine dask --scheduler`."""
+    needs_dask()
+    import socket
+    import subprocess
+    import sys
+    import time
+
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    dask = str(Path(sys.executable).with_name("dask"))
+    address = f"tcp://127.0.0.1:{port}"
+    env = {**os.environ, "PYOPENGL_PLATFORM": "osmesa"}
+    started = [subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", str(port),
+                                 "--no-dashboard"], env=env, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL)]
+    try:
+        time.sleep(2)
+        started.append(subprocess.Popen([dask, "worker", address, "--nworkers", "2", "--nthreads", "1",
+                                         "--no-dashboard"], env=env, stdout=subprocess.DEVNULL,
+                                        stderr=subprocess.DEVNULL))
+        job_list = write_csv(tmp_path / "jobs.csv", ARM_JOBS)
+        assert run_batch(job_list, tmp_path / "out", "--engine", "dask", "--scheduler", address) == 0
+        assert_same_outputs(ARM_JOBS, tmp_path / "out", references)
+        assert report(tmp_path / "out")["engine"] == "dask"
+    finally:
+        for process in reversed(started):
+            process.terminate()
+        for process in started:
+            process.wait(30)
