@@ -3,8 +3,9 @@
 ``skincli batch`` with 1 and 2 workers. Measured by bench/bench_parallel.py (written
 with the parallel renderer); until it exists these rows say "not yet measured".
 
-bench_parallel.run(quick) returns a dict; its entries may be Rows, dicts of Row
-fields, or plain numbers (seconds, listed as they are)."""
+bench_parallel.run(quick) returns a dict of figures, which bench_parallel.rows turns
+into rows; without that function, entries that are Rows, dicts of Row fields or plain
+numbers (seconds) are listed as they are."""
 
 from __future__ import annotations
 
@@ -45,7 +46,8 @@ def as_rows(results) -> list[Row]:
 def run(runs: int, quick: bool) -> list[Row]:
     module = parallel_module()
     if module is not None:
-        return as_rows(module.run(quick))
+        figures = module.run(quick)
+        return module.rows(figures) if hasattr(module, "rows") else as_rows(figures)
     return [
         placeholder("end-to-end", "skincli render cat 240 frames MP4 --jobs 1", "s"),
         placeholder("end-to-end", "skincli render cat 240 frames MP4 --jobs 2", "s"),

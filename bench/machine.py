@@ -67,10 +67,12 @@ def git_commit(root: Path) -> str | None:
 
 
 def uncommitted(root: Path) -> list[str] | None:
-    """skincli source files that differ from the commit (the tree is shared while
-    others work in it): the figures measured them as they were."""
+    """skincli and bench source files that differ from the commit or are not in it yet
+    (the tree is shared while others work in it): the figures measured them as they
+    were."""
     try:
-        result = subprocess.run(["git", "status", "--porcelain", "--", "skincli"], cwd=root,
+        result = subprocess.run(["git", "status", "--porcelain", "--", "skincli", "bench",
+                                 ":!bench/results.json"], cwd=root,
                                 capture_output=True, text=True, timeout=10)
     except (OSError, subprocess.TimeoutExpired):
         return None
