@@ -37,6 +37,10 @@ PIXEL_SECONDS = 1.5e-7
 # Starting a worker (a Python process importing numpy, pyrender and skincli, then its
 # GL context) costs about a second; below this much estimated work one process is faster.
 PARALLEL_FROM_SECONDS = 3.0
+# Software GL (llvmpipe) already rasterizes one process's frames on a thread per core:
+# measured on 2 cores, one process kept 1.7 of them busy and two processes were no
+# faster. "auto" gives each software-rendering worker this many cores.
+SOFTWARE_GL_CORES = 2
 # OBJ text costs ~4 us a vertex per frame to format; .npz and .ply are array copies,
 # cheaper than sending the arrays between processes.
 OBJ_VERTEX_SECONDS = 4e-6
@@ -68,23 +72,24 @@ def parse_jobs(ctx, param, value):
 
 
 def jobs_option(command):
-    """--jobs N|auto (default auto: one process per core when the work is long enough)."""
+    """--jobs N|auto (default auto: see the help text and ``render_jobs``)."""
     return click.option(
         "-j", "--jobs", default="auto", show_default=True, metavar="N|auto", callback=parse_jobs,
         help="Worker processes, each with its own OpenGL context; frames are written in "
-        "order. auto: one per core, or 1 when the work is too short to gain from more "
+        "order. auto: one per core (per two cores with software OpenGL, which spreads one "
+        "process over several), or 1 when the work is too short to gain from more "
         "(starting a worker costs about a second).")(command)
 
 
-def choose_jobs(requested, parts: int, estimated_seconds: float) -> int:
+def choose_jobs(requested, parts: int, estimated_seconds: float, cores: int | None = None) -> int:
     """Processes to use: an explicit count (no more than there are parts), or for
-    "auto" one per core when the work is estimated to take PARALLEL_FROM_SECONDS or more
-    in one process, else 1."""
+    "auto" one per core (of ``cores``, default all) when the work is estimated to take
+    PARALLEL_FROM_SECONDS or more in one process, else 1."""
     if requested != "auto":
         return max(1, min(int(requested), parts))
     if estimated_seconds < PARALLEL_FROM_SECONDS:
         return 1
-    return max(1, min(available_cores(), parts))
+    return max(1, min(available_cores() if cores is None else cores, parts))
 
 
 def frame_parts(count: int, step: int, jobs: int) -> list[slice]:
@@ -423,10 +428,15 @@ def render_jobs(requested, rig, plan) -> int:
     be sent to another process (per-frame colours computed by a local function)."""
     import pickle
 
+    from .render import choose_backend
+
     width, height = plan.options.size
     estimate = len(plan) * (FRAME_SECONDS + PIXEL_SECONDS * width * height)
     parts = len(frame_parts(len(plan), plan.options.chunk, 1))
-    jobs = choose_jobs(requested, parts, estimate)
+    cores = available_cores()
+    if choose_backend(plan.options.backend) == "osmesa":
+        cores //= SOFTWARE_GL_CORES
+    jobs = choose_jobs(requested, parts, estimate, cores)
     if jobs > 1:
         try:
             pickle.dumps(plan.options)

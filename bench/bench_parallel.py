@@ -1,0 +1,200 @@
+"""Parallel rendering benchmarks: ``skincli render`` of 240 cat frames to MP4 with
+``--jobs 1`` and ``--jobs 2``, and a 20-job ``skincli batch`` with 1 and 2 local
+workers. Wall time of whole processes, the median of a few runs, the variants run in
+turn so a change in the machine's load hits both alike; also the CPU time the
+processes used (user + system, children included), which shows how much of the cores
+one process already keeps busy.
+
+    .venv/bin/python bench/bench_parallel.py [--quick] [--runs N]
+
+``run(quick)`` returns the figures as a dict for bench/run.py; ``rows(figures)`` turns
+them into bench.report rows.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import resource
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+# 48 key frames of the cat's walk (2 s) at 120 fps: 241 frames, the issue's 240.
+RENDER_FRAMES = ("0:48", 120)
+QUICK_RENDER_FRAMES = ("0:12", 120)  # 61 frames
+
+
+def skincli() -> str:
+    candidate = Path(sys.executable).with_name("skincli")
+    return str(candidate) if candidate.exists() else "skincli"
+
+
+def timed(argv: list[str]) -> tuple[float, float]:
+    """(wall seconds, CPU seconds of the process and its children) of one command."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    start = time.perf_counter()
+    env = {**os.environ, "PYOPENGL_PLATFORM": os.environ.get("PYOPENGL_PLATFORM", "osmesa")}
+    result = subprocess.run(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
+    wall = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if result.returncode != 0:
+        raise RuntimeError(f"{' '.join(argv)} failed: {result.stderr.strip()}")
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, cpu
+
+
+def alternate(variants: dict, runs: int) -> dict:
+    """Run each variant (name -> (argv, cleanup)) ``runs`` times, in turn; one untimed
+    warm-up each first (disk caches, numba's cache). -> name -> {median, best, cpu, runs}."""
+    samples = {name: [] for name in variants}
+    for round_number in range(runs + 1):
+        for name, (argv, cleanup) in variants.items():
+            cleanup()
+            wall, cpu = timed(argv)
+            if round_number:
+                samples[name].append((wall, cpu))
+    return {name: {"median_s": statistics.median(w for w, _ in values),
+                   "best_s": min(w for w, _ in values),
+                   "cpu_s": statistics.median(c for _, c in values),
+                   "runs": len(values)}
+            for name, values in samples.items()}
+
+
+def render_figures(folder: Path, runs: int, quick: bool) -> dict:
+    frames, fps = QUICK_RENDER_FRAMES if quick else RENDER_FRAMES
+    output = folder / "cat.mp4"
+
+    def argv(jobs):
+        return [skincli(), "-q", "render", "--frames", frames, "--fps", str(fps), "--jobs", str(jobs),
+                "-o", str(output)]
+
+    figures = alternate({f"jobs {j}": (argv(j), lambda: output.unlink(missing_ok=True)) for j in (1, 2)},
+                        runs)
+    figures["frames"] = _frame_count(output)
+    return figures
+
+
+def _frame_count(path: Path) -> int:
+    import imageio.v3 as iio
+
+    return sum(1 for _ in iio.imiter(path))
+
+
+def batch_jobs(quick: bool) -> list[dict]:
+    """20 jobs (6 quick) over the bundled rigs: the cat's two clips from five cameras to
+    MP4, the twist rig's two clips with three skinning methods and views to PNG frames,
+    at 320x240."""
+    cameras = ["three-quarter", "front", "side", "top", "three-quarter"]
+    jobs = []
+    for index, camera in enumerate(cameras):
+        for clip in ("walk", "idle"):
+            jobs.append({"name": f"cat-{clip}-{index}", "rig": str(ROOT / "assets" / "cat"),
+                         "animation": clip, "frames": "0:24", "camera": camera,
+                         "output": f"cat-{clip}-{index}.mp4"})
+    for index, (skinning, camera) in enumerate([("lbs", "front"), ("dqs", "front"), ("lbs", "top"),
+                                                ("lbs", "side"), ("dqs", "side")]):
+        for clip in ("twist", "bend"):
+            jobs.append({"name": f"twist-{clip}-{index}", "rig": str(ROOT / "assets" / "twist"),
+                         "animation": clip, "skinning": skinning, "camera": camera,
+                         "output": f"twist-{clip}-{index}/"})
+    return [jobs[i] for i in (0, 1, 10, 11, 14, 15)] if quick else jobs
+
+
+def batch_figures(folder: Path, runs: int, quick: bool) -> dict:
+    jobs = batch_jobs(quick)
+    job_list = folder / "jobs.csv"
+    columns = sorted({key for job in jobs for key in job})
+    with open(job_list, "w", newline="") as stream:
+        writer = csv.DictWriter(stream, columns)
+        writer.writeheader()
+        writer.writerows(jobs)
+    outdir = folder / "batch"
+
+    def argv(workers):
+        return [skincli(), "batch", str(job_list), "-o", str(outdir), "--quiet", "--force",
+                "-D", "size=320x240", "--workers", str(workers)]
+
+    figures = alternate({f"workers {w}": (argv(w), lambda: shutil.rmtree(outdir, ignore_errors=True))
+                         for w in (1, 2)}, runs)
+    report = json.loads((outdir / "report.json").read_text())
+    figures["jobs"] = len(jobs)
+    figures["frames"] = report["summary"]["frames_rendered"]
+    return figures
+
+
+def run(quick: bool = False, runs: int | None = None) -> dict:
+    """Every figure of this benchmark, as plain data."""
+    runs = runs or (1 if quick else 3)
+    with tempfile.TemporaryDirectory(prefix="skincli-bench-") as scratch:
+        folder = Path(scratch)
+        render = render_figures(folder, runs, quick)
+        batch = batch_figures(folder, runs, quick)
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return {
+        "cores": cores, "quick": quick, "runs": runs,
+        "load_average": list(os.getloadavg()),
+        "render": {**render, "ratio": render["jobs 1"]["median_s"] / render["jobs 2"]["median_s"]},
+        "batch": {**batch, "ratio": batch["workers 1"]["median_s"] / batch["workers 2"]["median_s"]},
+    }
+
+
+def rows(figures: dict) -> list:
+    """bench.report rows: the --jobs 2 and 2-worker times beside their one-process runs."""
+    from bench.report import Row
+
+    render, batch = figures["render"], figures["batch"]
+    one, two = render["jobs 1"], render["jobs 2"]
+    solo, pair = batch["workers 1"], batch["workers 2"]
+    return [
+        Row("end-to-end", f"skincli render cat {render['frames']} frames MP4 --jobs 2",
+            two["median_s"], "s", one["median_s"], "--jobs 1", target=one["median_s"] / 1.3,
+            higher_is_better=False, median_s=two["median_s"], best_s=two["best_s"], runs=two["runs"],
+            note=f"--jobs 1 used {one['cpu_s'] / one['median_s']:.2f} cores"),
+        Row("batch", f"skincli batch of {batch['jobs']} jobs ({batch['frames']} frames), 2 workers",
+            pair["median_s"], "s", solo["median_s"], "1 worker", higher_is_better=False,
+            median_s=pair["median_s"], best_s=pair["best_s"], runs=pair["runs"]),
+    ]
+
+
+def table(figures: dict) -> str:
+    render, batch = figures["render"], figures["batch"]
+    lines = ["| measurement | 1 process | 2 processes | ratio | CPU used (1 / 2) |", "|---|---|---|---|---|"]
+    for label, data, one, two in (
+            (f"`skincli render` cat, {render['frames']} frames, 640x480 MP4 (--jobs)", render,
+             "jobs 1", "jobs 2"),
+            (f"`skincli batch`, {batch['jobs']} jobs, {batch['frames']} frames, 320x240 (--workers)",
+             batch, "workers 1", "workers 2")):
+        a, b = data[one], data[two]
+        lines.append(f"| {label} | {a['median_s']:.2f} s | {b['median_s']:.2f} s | {data['ratio']:.2f}x "
+                     f"| {a['cpu_s'] / a['median_s']:.2f} / {b['cpu_s'] / b['median_s']:.2f} cores |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="61 frames and 6 jobs, one run each.")
+    parser.add_argument("--runs", type=int, help="Timed runs of each variant (default 3, quick 1).")
+    parser.add_argument("--json", type=Path, help="Also write the figures here.")
+    options = parser.parse_args(argv)
+    os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
+    figures = run(options.quick, options.runs)
+    print(f"{time.strftime('%Y-%m-%d')} · {figures['cores']} cores · median of {figures['runs']} run(s) "
+          f"· load at the end {figures['load_average'][0]:.1f}\n")
+    print(table(figures))
+    if options.json:
+        options.json.write_text(json.dumps(figures, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
