@@ -13,6 +13,7 @@ import dataclasses
 
 from bench.report import Row, placeholder
 
+PARALLEL_RUNS = 2
 ROW_FIELDS = {f.name for f in dataclasses.fields(Row)}
 
 
@@ -46,7 +47,8 @@ def as_rows(results) -> list[Row]:
 def run(runs: int, quick: bool) -> list[Row]:
     module = parallel_module()
     if module is not None:
-        figures = module.run(quick)
+        # Two timed runs of each variant (after a warm-up) keep make bench to minutes.
+        figures = module.run(quick, runs=None if quick else PARALLEL_RUNS)
         return module.rows(figures) if hasattr(module, "rows") else as_rows(figures)
     return [
         placeholder("end-to-end", "skincli render cat 240 frames MP4 --jobs 1", "s"),

@@ -53,7 +53,8 @@ def run(runs: int, quick: bool) -> list[Row]:
     name = f"peak memory {large} frames / {small} frames"
     if not rigs.CAT.exists():
         return [placeholder("memory", name, "x", TARGET_RATIO, False, "assets/cat not built")]
-    passes = 1 if quick else min(runs, 3)
+    # Peak memory barely varies between runs (within 1 MiB here): two suffice.
+    passes = 1 if quick else min(runs, 2)
     peaks: dict[int, list[float]] = {small: [], large: []}
     walls: dict[int, list[float]] = {small: [], large: []}
     with tempfile.TemporaryDirectory(prefix="skincli-bench-") as folder:
