@@ -1,5 +1,7 @@
 """Independent reference computations for tests: plain 4x4 matrices, no skincli math."""
 
+from pathlib import Path
+
 import numpy as np
 
 
@@ -30,3 +32,16 @@ def random_parents(rng, joints):
 def random_unit_quaternions(rng, shape):
     q = rng.normal(size=tuple(shape) + (4,))
     return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def processes_with_env(tag: str) -> list[int]:
+    """PIDs of live processes whose environment contains ``tag`` (workers a test started)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                if tag.encode() in (entry / "environ").read_bytes():
+                    found.append(int(entry.name))
+            except OSError:
+                pass
+    return found

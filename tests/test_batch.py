@@ -17,6 +17,7 @@ import pytest
 from skincli import batch as batch_module
 from skincli.cli import main
 from tests.conftest import ARM, ROOT, SHARED
+from tests.helpers import processes_with_env
 
 TWIST = ROOT / "assets" / "twist"
 FOX = SHARED / "fixtures" / "gltf" / "Fox.glb"
@@ -237,18 +238,6 @@ def test_rerunning_a_finished_batch_renders_nothing_and_redoes_what_changed(tmp_
     assert len(video_frames(outdir / "twist.gif")) == 11
 
 
-def _processes_with(tag: str) -> list[int]:
-    found = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                if tag.encode() in (entry / "environ").read_bytes():
-                    found.append(int(entry.name))
-            except OSError:
-                pass
-    return found
-
-
 @pytest.mark.slow
 def test_ctrl_c_stops_the_workers_and_a_rerun_finishes_from_the_parts(tmp_path, references):
     import signal
@@ -273,9 +262,9 @@ def test_ctrl_c_stops_the_workers_and_a_rerun_finishes_from_the_parts(tmp_path, 
     _, err = process.communicate(timeout=60)
     assert process.returncode == 130 and "interrupted" in err and "Traceback" not in err
     deadline = time.monotonic() + 10
-    while _processes_with(tag) and time.monotonic() < deadline:
+    while processes_with_env(tag) and time.monotonic() < deadline:
         time.sleep(0.1)
-    assert _processes_with(tag) == []
+    assert processes_with_env(tag) == []
     assert sorted(p.name for p in outdir.iterdir()) == [".skincli-batch.lock", batch_module.PARTS,
                                                        "manifest.json"]
     manifest = json.loads((outdir / "manifest.json").read_text())

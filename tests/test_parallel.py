@@ -20,6 +20,7 @@ from skincli import parallel
 from skincli.cli import main
 from skincli.parallel import WorkerPool, choose_jobs, frame_parts, ordered
 from tests.conftest import ARM, ROOT
+from tests.helpers import processes_with_env
 
 TWIST = ROOT / "assets" / "twist"
 
@@ -232,18 +233,6 @@ def test_an_error_in_a_worker_stops_the_render_and_leaves_no_output(tmp_path, ar
     assert list(tmp_path.iterdir()) == []
 
 
-def _processes_with(tag: str) -> list[int]:
-    found = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                if tag.encode() in (entry / "environ").read_bytes():
-                    found.append(int(entry.name))
-            except OSError:
-                pass
-    return found
-
-
 @pytest.mark.slow
 def test_ctrl_c_with_jobs_stops_every_worker_and_leaves_nothing(tmp_path):
     tag = f"SKINCLI_TEST_TAG={uuid.uuid4().hex}"
@@ -254,7 +243,7 @@ def test_ctrl_c_with_jobs_stops_every_worker_and_leaves_nothing(tmp_path):
     process = subprocess.Popen(command, cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
                                stderr=subprocess.PIPE, text=True, start_new_session=True)
     deadline = time.monotonic() + 60
-    while len(_processes_with(tag)) < 3 and time.monotonic() < deadline:  # parent + 2 workers
+    while len(processes_with_env(tag)) < 3 and time.monotonic() < deadline:  # parent + 2 workers
         time.sleep(0.2)
     time.sleep(1.0)
     os.killpg(process.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole group
@@ -262,9 +251,9 @@ def test_ctrl_c_with_jobs_stops_every_worker_and_leaves_nothing(tmp_path):
     assert process.returncode == 130, err
     assert "interrupted" in err and "Traceback" not in err
     deadline = time.monotonic() + 10
-    while _processes_with(tag) and time.monotonic() < deadline:
+    while processes_with_env(tag) and time.monotonic() < deadline:
         time.sleep(0.2)
-    assert _processes_with(tag) == []
+    assert processes_with_env(tag) == []
     assert list(tmp_path.iterdir()) == []
 
 
