@@ -10,17 +10,15 @@ import click
 from ..errors import SkincliError
 
 
-def rig_options(command=None, *, skeleton_option: str = "--skeleton-file"):
+def rig_options(command):
     """RIG argument plus --mesh/--skeleton-file/--animation-file/--weights for native
     parts. The skeleton part is --skeleton-file in every command, because --skeleton
     means "draw the skeleton" where pictures are made."""
-    if command is None:
-        return functools.partial(rig_options, skeleton_option=skeleton_option)
     decorators = [
         click.argument("rig", required=False, type=click.Path(dir_okay=True)),
         click.option("--mesh", type=click.Path(exists=True, dir_okay=False),
                      help="Native rig part: the OBJ mesh."),
-        click.option(skeleton_option, "skeleton", type=click.Path(exists=True, dir_okay=False),
+        click.option("--skeleton-file", "skeleton", type=click.Path(exists=True, dir_okay=False),
                      help="Native rig part: the .skel skeleton."),
         click.option("--animation-file", "animation_files", multiple=True,
                      type=click.Path(exists=True, dir_okay=False),

@@ -36,7 +36,7 @@ def _parse_methods(ctx, param, value):
 
 
 @click.command("compare")
-@rig_options(skeleton_option="--skeleton-file")
+@rig_options
 @click.option("--methods", default="lbs,dqs,cor", show_default=True, callback=_parse_methods,
               metavar="M,M,...", help="Skinning methods, one panel each, left to right.")
 @clip_options

@@ -131,7 +131,7 @@ def clip_times(loaded, animation, frames, fps, speed, loop, needs_clip: bool):
 
 
 @click.command("render")
-@rig_options(skeleton_option="--skeleton-file")
+@rig_options
 @clip_options
 @click.option("--mode", type=click.Choice(["skin", "bind", "skeleton", "weights", "distortion"]),
               default="skin", show_default=True, help="skin: the animated mesh; bind: the rest "

@@ -23,7 +23,7 @@ DARK_BONES = (0.16, 0.17, 0.2)
 
 
 @click.command("weights")
-@rig_options(skeleton_option="--skeleton-file")
+@rig_options
 @click.option("-b", "--bone", metavar="NAME|INDEX", help="The joint whose weights to show.")
 @click.option("--dominant", is_flag=True, help="Colour each vertex by its strongest joint.")
 @click.option("--influences", is_flag=True, help="Colour each vertex by its number of joints.")
