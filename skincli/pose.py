@@ -91,11 +91,6 @@ def skinning_transforms(global_t, global_q, inverse_bind_t, inverse_bind_q):
             quat.normalize(quat.multiply(global_q, inverse_bind_q)))
 
 
-def rigid_parts(matrices: np.ndarray):
-    """(t, q) of rigid 4x4 matrices (..., 4, 4)."""
-    return matrices[..., :3, 3].copy(), quat.from_matrix(matrices[..., :3, :3])
-
-
 def invert_rigid(translations, rotations):
     """Inverse of rigid (t, q): (-q* ⊗ t, q*)."""
     inverse_q = quat.conjugate(rotations)
