@@ -14,6 +14,8 @@ import sys
 
 import click
 
+from .progress import INTERRUPTED
+
 # name -> module in skincli.commands that defines a click command of that name.
 COMMANDS = {
     "inspect": "inspect",
@@ -69,7 +71,8 @@ def main(argv=None) -> int:
     args = sys.argv[1:] if argv is None else list(argv)
     debug = "--debug" in args
     if argv is None:  # the real command: `kill` cleans up as Ctrl-C does (temporaries go)
-        signal.signal(signal.SIGTERM, _terminated)
+        signal.signal(signal.SIGTERM, _interrupted)
+        signal.signal(signal.SIGINT, _interrupted)
     try:
         cli.main(args=args, prog_name="skincli", standalone_mode=False)
     except click.exceptions.Abort:
@@ -96,7 +99,8 @@ def main(argv=None) -> int:
     return 0
 
 
-def _terminated(signum, frame):
+def _interrupted(signum, frame):
+    INTERRUPTED.set()
     raise KeyboardInterrupt
 
 

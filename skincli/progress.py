@@ -4,7 +4,13 @@
 from __future__ import annotations
 
 import sys
+import threading
 import time
+
+# Set by the command line's SIGINT/SIGTERM handler. The handler raises KeyboardInterrupt
+# too, but a library that clears errors in C code (or catches every exception) can
+# swallow it; every long loop advances a Progress, which raises it again.
+INTERRUPTED = threading.Event()
 
 
 class Progress:
@@ -17,6 +23,8 @@ class Progress:
         self.interactive = getattr(self.stream, "isatty", lambda: False)()
 
     def advance(self, count: int = 1) -> None:
+        if INTERRUPTED.is_set():
+            raise KeyboardInterrupt
         self.done += count
         now = time.perf_counter()
         interval = 0.1 if self.interactive else 5.0

@@ -151,3 +151,18 @@ def test_a_writer_that_fails_at_the_end_leaves_nothing(tmp_path, monkeypatch, na
                 writer.write(np.full((24, 32, 3), 128, np.uint8))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.mp4"]
     assert (tmp_path / "out.mp4").read_bytes() == PREVIOUS
+
+
+def test_an_interrupt_a_library_swallowed_is_raised_at_the_next_step():
+    """The signal handler leaves a flag; the next Progress.advance raises again."""
+    from skincli.progress import INTERRUPTED, Progress
+
+    progress = Progress(3, quiet=True)
+    progress.advance()
+    INTERRUPTED.set()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            progress.advance()
+    finally:
+        INTERRUPTED.clear()
+    assert progress.done == 1
