@@ -37,7 +37,7 @@ sys.exit(code)
 def peak_render(frames: int, folder: Path) -> tuple[float, float]:
     """(peak resident MiB, wall seconds) of one ``skincli render`` of ``frames``."""
     argv = [skincli_executable(), "render", str(rigs.CAT), "--frames", f"0:{frames - 1}",
-            "--loop", "--size", "320x240", "--no-antialias", "--jobs", "1",
+            "--loop", "--size", "320x240", "--antialias", "off", "--jobs", "1",
             "-o", str(folder / f"memory{frames}.mp4")]
     start = time.perf_counter()
     result = subprocess.run([sys.executable, "-c", LAUNCHER, *argv], capture_output=True,

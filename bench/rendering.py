@@ -1,16 +1,16 @@
-"""Rendering cost at 640x480 over OSMesa: skincli's whole frame loop (sampling,
-skinning, floor shadow, draw, read-back: ``render_frames``) beside bare pyrender
-drawing the same skinned vertex arrays (sampling and skinning done beforehand, not
-timed), for the cat's walk and for a 300k-triangle mesh.
+"""Rendering cost at 640x480 over OSMesa: skincli's whole frame loop (sampling, skinning,
+floor shadow, draw, read-back: ``render_frames``) beside bare pyrender drawing the
+same skinned vertex arrays (sampling and skinning done beforehand, not timed), for the
+cat's walk and for a 300k-triangle mesh.
 
 Bare pyrender is what a user would write: ``OffscreenRenderer.render`` of a scene with
 the same camera, ambient light and three directional lights, and a new
 ``pyrender.Mesh`` node per frame. Over OSMesa that draws into the window buffer, so it
-has no antialiasing; skincli's default has 4x multisampling, so it is also set beside
-pyrender's own 4x multisampled framebuffer (``RenderFlags.OFFSCREEN``, the path
-pyrender takes on EGL). Each figure: the mean ms/frame of one pass over the clip after
-a warm-up frame, median over several passes; configurations interleaved, so a busy
-machine slows them alike.
+has no antialiasing. skincli's default (FXAA over the plain frame) and ``--antialias
+off`` are set beside that; ``--antialias msaa`` beside pyrender's own 4x multisampled
+framebuffer (``RenderFlags.OFFSCREEN``, the path pyrender takes on EGL). Each figure:
+the mean ms/frame of one pass over the clip after a warm-up frame, median over several
+passes; configurations interleaved, so a busy machine slows them alike.
 """
 
 from __future__ import annotations
@@ -109,11 +109,13 @@ def geometry_pass(rig, plan) -> float:
 def measure_rig(rig, frames: int, runs: int) -> dict[str, list[float]]:
     """ms/frame samples of every configuration, passes interleaved."""
     default = plan_for(rig, frames)
-    plain = plan_for(rig, frames, antialias=False)
+    plain = plan_for(rig, frames, antialias="off")
+    multisampled = plan_for(rig, frames, antialias="msaa")
     positions, normals = rig.deform(rig.sample(default.times), normals=True)
     configurations = {
         "default": lambda: skincli_pass(rig, default),
-        "no-antialias": lambda: skincli_pass(rig, plain),
+        "off": lambda: skincli_pass(rig, plain),
+        "msaa": lambda: skincli_pass(rig, multisampled),
         "bare": lambda: bare_pass(rig, default, positions, normals, False),
         "bare-msaa": lambda: bare_pass(rig, default, positions, normals, True),
         "geometry": lambda: geometry_pass(rig, default),
@@ -138,10 +140,10 @@ def rows_for(label: str, samples: dict[str, list[float]], runs: int) -> list[Row
                    median[config] / 1000, best[config] / 1000, runs)
 
     return [
-        row("default", "default (shadow, 4x AA)", bare, "bare pyrender, no AA",
+        row("default", "default (shadow, FXAA)", bare, "bare pyrender, no AA",
             "; pyrender over OSMesa draws without antialiasing"),
-        row("no-antialias", "--no-antialias (shadow)", bare, "bare pyrender, no AA", ""),
-        row("default", "default (shadow, 4x AA)", msaa, "bare pyrender, 4x MSAA",
+        row("off", "--antialias off (shadow)", bare, "bare pyrender, no AA", ""),
+        row("msaa", "--antialias msaa (shadow)", msaa, "bare pyrender, 4x MSAA",
             "; both 4x multisampled"),
     ]
 

@@ -30,6 +30,7 @@ import numpy as np
 
 from .camera import Shot, View, extreme_points, frame_points, view_directions
 from .errors import SkincliError
+from .fxaa import fxaa
 
 BACKENDS = ("auto", "osmesa", "egl")
 # Kernel drivers of render nodes that give EGL a real GPU (llvmpipe has none: vgem,
@@ -38,6 +39,10 @@ GPU_DRIVERS = {"i915", "xe", "amdgpu", "radeon", "nouveau", "nvidia", "nvidia-dr
 
 MODES = ("skin", "bind", "skeleton", "weights")
 FLOORS = ("shadow", "grid", "none")
+# fxaa: a filter over each read-back picture that blends across edges (fxaa.py); msaa: 4x
+# multisampling, the most exact and in software GL about twice as slow; off: aliased edges.
+ANTIALIAS = ("fxaa", "msaa", "off")
+MSAA_SAMPLES = 4
 
 BACKGROUND = (0.925, 0.93, 0.94)
 # sRGB colours of what skincli draws itself.
@@ -361,7 +366,7 @@ class RenderOptions:
     pixels kept free for them at the right (the rig is framed in the rest).
     facing_shade: for unlit colours, how much surfaces turned away from the camera
     darken (0: none; colours stay exact where the surface faces the camera).
-    antialias: 4x multisampling. chunk: frames posed and skinned per batch."""
+    antialias: one of ANTIALIAS. chunk: frames posed and skinned per batch."""
 
     size: tuple[int, int] = (640, 480)
     mode: str = "skin"
@@ -381,7 +386,7 @@ class RenderOptions:
     reserve_right: int = 0
     facing_shade: float = 0.0
     bone_color: tuple[float, float, float] = BONE_COLOR
-    antialias: bool = True
+    antialias: str = "fxaa"
     chunk: int = 32
 
     def __post_init__(self):
@@ -389,6 +394,9 @@ class RenderOptions:
             raise SkincliError(f"unknown mode {self.mode!r}; choose from {', '.join(MODES)}")
         if self.floor not in FLOORS:
             raise SkincliError(f"unknown floor {self.floor!r}; choose from {', '.join(FLOORS)}")
+        if self.antialias not in ANTIALIAS:
+            raise SkincliError(f"unknown antialias {self.antialias!r}; choose from "
+                               f"{', '.join(ANTIALIAS)}")
 
     @property
     def render_size(self) -> tuple[int, int]:
@@ -582,7 +590,7 @@ def renderer_for(rig, plan: RenderPlan) -> "Renderer":
     """A Renderer set up for ``plan``: mesh (unless skeleton mode), skeleton, floor."""
     options = plan.options
     renderer = Renderer(options.render_size, options.backend, options.background, options.lit,
-                        samples=4 if options.antialias else 0)
+                        antialias=options.antialias)
     show_mesh = uses_mesh(rig, options)
     if show_mesh:
         renderer.set_mesh(rig.mesh, colored=options.vertex_colors is not None)
@@ -677,11 +685,12 @@ class Renderer:
     floor melts into the background); everything else is lit unless lit=False."""
 
     def __init__(self, size=(640, 480), backend: str = "auto", background=BACKGROUND,
-                 lit: bool = True, samples: int = 4):
+                 lit: bool = True, antialias: str = "fxaa"):
         self.pyrender = pr = import_pyrender(backend)
         self.size = (int(size[0]), int(size[1]))
         self.background = tuple(float(c) for c in background[:3])
         self.lit = lit
+        self.antialias = antialias
         try:
             self._offscreen = pr.OffscreenRenderer(*self.size)
         except Exception as error:  # the platforms raise a mix of types
@@ -690,7 +699,7 @@ class Renderer:
         # ids of primitives drawn unlit, and of those drawn in front of everything.
         self._unlit: set[int] = set()
         self._in_front: set[int] = set()
-        _patch_renderer(self._offscreen._renderer, self._unlit, self._in_front, samples)
+        _patch_renderer(self._offscreen._renderer, self._unlit, self._in_front, antialias)
         self.scene = _ordered_scene(pr)(bg_color=self.background + (1.0,), ambient_light=(0.16, 0.16, 0.17))
         self._camera = pr.PerspectiveCamera(yfov=0.6, aspectRatio=self.size[0] / self.size[1])
         self._camera_node = self.scene.add(self._camera)
@@ -832,7 +841,7 @@ class Renderer:
             if points is not None:
                 self._shadow["texture"].update(shadow_field(points, self._shadow["grid"]))
         color, _ = self._render(self.pyrender.RenderFlags.NONE)
-        return color
+        return fxaa(color) if self.antialias == "fxaa" else color
 
     def _render(self, flags):
         """pyrender's own renderer into its multisampled framebuffer, on every platform.
@@ -948,7 +957,7 @@ def _plain(pr, rgb, opacity: float = 1.0):
         roughnessFactor=0.45, alphaMode="OPAQUE" if opacity >= 1 else "BLEND")
 
 
-def _patch_renderer(renderer, unlit: set, in_front: set, samples: int) -> None:
+def _patch_renderer(renderer, unlit: set, in_front: set, antialias: str) -> None:
     """Five changes to one pyrender Renderer (private methods of pyrender 0.1.45 /
     pyrender-maintained 1.0, which skincli pins):
 
@@ -957,8 +966,9 @@ def _patch_renderer(renderer, unlit: set, in_front: set, samples: int) -> None:
       equal, so every primitive's shaders were compiled again on every frame (and the
       cache grew without end); programs are cached here per renderer, by shader files
       and defines;
-    - framebuffer: ``samples`` multisamples (pyrender always takes 4; 0 turns
-      antialiasing off, which roughly halves software rendering time);
+    - framebuffer: multisampled only for ``antialias`` "msaa" (pyrender always takes
+      4x, which llvmpipe shades per sample: twice the time of a plain frame in
+      software; "fxaa" filters the plain frame afterwards, in fxaa.py);
     - read-back: pyrender always reads the depth buffer too and converts it to linear
       depth in numpy (several ms a frame); this reads the colour alone;
     - unlit primitives: the ids in ``unlit`` get the flat shader inside a lit pass, so
@@ -972,11 +982,15 @@ def _patch_renderer(renderer, unlit: set, in_front: set, samples: int) -> None:
 
     def read(scene, flags):
         width, height = renderer._main_fb_dims
-        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, renderer._main_fb_ms)
-        GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, renderer._main_fb)
-        GL.glBlitFramebuffer(0, 0, width, height, 0, 0, width, height,
-                             GL.GL_COLOR_BUFFER_BIT, GL.GL_NEAREST)
-        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, renderer._main_fb)
+        source = renderer._main_fb
+        if antialias == "msaa":
+            GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, renderer._main_fb_ms)
+            GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, renderer._main_fb)
+            GL.glBlitFramebuffer(0, 0, width, height, 0, 0, width, height,
+                                 GL.GL_COLOR_BUFFER_BIT, GL.GL_NEAREST)
+        else:
+            source = renderer._main_fb_ms  # drawn without a resolve step
+        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, source)
         channels, layout = (4, GL.GL_RGBA) if flags & RenderFlags.RGBA else (3, GL.GL_RGB)
         buffer = GL.glReadPixels(0, 0, width, height, layout, GL.GL_UNSIGNED_BYTE)
         color = np.frombuffer(buffer, dtype=np.uint8).reshape(height, width, channels)[::-1]
@@ -1006,7 +1020,7 @@ def _patch_renderer(renderer, unlit: set, in_front: set, samples: int) -> None:
         width, height = renderer.viewport_width, renderer.viewport_height
         renderer._main_fb, renderer._main_cb, renderer._main_db = _framebuffer(width, height, 0)
         renderer._main_fb_ms, renderer._main_cb_ms, renderer._main_db_ms = _framebuffer(
-            width, height, samples)
+            width, height, MSAA_SAMPLES if antialias == "msaa" else 0)
         renderer._main_fb_dims = (width, height)
 
     programs = {}

@@ -341,7 +341,13 @@ def test_columns_become_the_commands_options(tmp_path):
               "animation-file": ["a.anim", "b.anim"], "max-influences": 2, "camera": "side"}
     arguments, paths = batch_module.command_arguments(command, "render", fields, tmp_path)
     assert arguments[0] == str(tmp_path / "rigs" / "arm")
-    assert "--loop" in arguments and "--no-antialias" in arguments and "--skeleton" not in arguments
+    assert "--loop" in arguments and "--skeleton" not in arguments
+    # A value option given a yes/no word: the command reads antialias false as off.
+    (tmp_path / "rigs" / "arm").mkdir(parents=True)
+    for name in ("a.anim", "b.anim"):
+        (tmp_path / name).touch()
+    parsed = command.make_context("render", list(arguments)).params
+    assert parsed["antialias"] == "off" and parsed["loop"] is True
     files = [arguments[i + 1] for i, a in enumerate(arguments) if a == "--animation-file"]
     assert files == [str(tmp_path / "a.anim"), str(tmp_path / "b.anim")]
     assert arguments[arguments.index("--max-influences") + 1] == "2"

@@ -10,6 +10,7 @@ from skincli import camera, colormap
 from skincli import render as render_module
 from skincli.cli import main
 from skincli.errors import SkincliError
+from skincli.fxaa import edge_pixels, fxaa, luma
 from skincli.render import RenderOptions, plan_render, render_frames
 from tests.conftest import ARM, CAT
 
@@ -31,13 +32,16 @@ def foreground(image, background=BACKGROUND, tolerance=12):
     return np.abs(image.astype(int) - ground).max(axis=-1) > tolerance
 
 
-def interior(mask):
-    """The mask less its border pixels (which antialiasing blends with the ground)."""
+def interior(mask, depth=2):
+    """The mask less its border ``depth`` pixels deep (8-connected): antialiasing blends
+    those with the ground (FXAA looks at the diagonal neighbours of a pixel's neighbours)."""
     inner = mask.copy()
-    inner[1:] &= mask[:-1]
-    inner[:-1] &= mask[1:]
-    inner[:, 1:] &= mask[:, :-1]
-    inner[:, :-1] &= mask[:, 1:]
+    for _ in range(depth):
+        grown = inner.copy()
+        for dy in (-1, 0, 1):
+            for dx in (-1, 0, 1):
+                grown &= np.roll(np.roll(inner, dy, axis=0), dx, axis=1)
+        inner = grown
     return inner
 
 
@@ -144,8 +148,9 @@ def test_floor_shadow_darkens_the_ground_beneath(arm_rig):
     without, _ = rendered(arm_rig, [1.0], animation="bend", floor="none")
     darker = with_floor[0].astype(int).sum(-1) < without[0].astype(int).sum(-1) - 15
     assert darker.sum() > 20
-    # The shadow lies on the background, not on the arm.
-    assert (darker & ~foreground(without[0])).sum() >= 0.9 * darker.sum()
+    # The shadow lies on the background, not on the arm (whose edge pixels antialiasing
+    # blends with the ground beside them).
+    assert (darker & interior(foreground(without[0]))).sum() <= 0.1 * darker.sum()
 
 
 def test_grid_floor_draws_lines_that_fade_into_the_background(arm_rig):
@@ -205,6 +210,49 @@ def test_bundled_cat_renders():
     cat = skincli.load(CAT)
     frames, _ = rendered(cat, cat.clip(0).times[:2], size=(96, 72))
     assert foreground(frames[0]).mean() > 0.05
+
+
+# ----------------------------------------------------------------------------------------
+# Antialiasing
+
+
+@pytest.fixture(scope="module")
+def cat_pictures():
+    """One frame of the cat's walk at 200x150 with each kind of antialiasing, and the
+    same frame drawn 8x larger without, averaged down: each pixel's true coverage."""
+    if not CAT.is_dir():
+        pytest.skip("assets/cat is not built")
+    cat = skincli.load(CAT)
+    width, height, k = 200, 150, 8
+
+    def picture(size, mode):
+        return rendered(cat, [0.5], size=size, antialias=mode, floor="shadow")[0][0]
+
+    pictures = {mode: picture((width, height), mode) for mode in render_module.ANTIALIAS}
+    large = picture((width * k, height * k), "off").astype(float)
+    pictures["coverage"] = large.reshape(height, k, width, k, 3).mean(axis=(1, 3))
+    return pictures
+
+
+def test_default_antialiasing_is_fxaa_over_the_plain_frame(cat_pictures):
+    np.testing.assert_array_equal(cat_pictures["fxaa"], fxaa(cat_pictures["off"]))
+
+
+def test_antialiasing_brings_edges_nearer_their_true_coverage(cat_pictures):
+    rows, cols, _ = edge_pixels(luma(cat_pictures["off"]))
+    assert len(rows) > 200
+
+    def error(mode):
+        return np.abs(cat_pictures[mode][rows, cols] - cat_pictures["coverage"][rows, cols]).mean()
+
+    # Measured: fxaa 0.70x and msaa 0.42x the error of no antialiasing.
+    assert error("fxaa") < 0.8 * error("off")
+    assert error("msaa") < 0.6 * error("off")
+
+
+def test_unknown_antialiasing_is_refused():
+    with pytest.raises(SkincliError, match="unknown antialias 'ssaa'; choose from fxaa, msaa, off"):
+        RenderOptions(antialias="ssaa")
 
 
 def test_rig_without_mesh_needs_skeleton_mode(arm_rig):

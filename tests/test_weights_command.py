@@ -49,8 +49,10 @@ def test_bone_by_index_is_the_same_picture_as_by_name(tmp_path, capsys):
 
 def test_shading_keeps_the_exact_colour_on_surfaces_facing_the_camera(tmp_path, capsys):
     flat, shaded = tmp_path / "flat.png", tmp_path / "shaded.png"
-    assert weights(capsys, ARM, "--bone", "wrist", "--flat", *LOOK, "-o", flat)[0] == 0
-    assert weights(capsys, ARM, "--bone", "wrist", *LOOK, "-o", shaded)[0] == 0
+    # Pixel by pixel, so without antialiasing (which may pick other edge pixels in each).
+    plain = ("--antialias", "off")
+    assert weights(capsys, ARM, "--bone", "wrist", "--flat", *LOOK, *plain, "-o", flat)[0] == 0
+    assert weights(capsys, ARM, "--bone", "wrist", *LOOK, *plain, "-o", shaded)[0] == 0
     a, b = picture(flat)[:, :120], picture(shaded)[:, :120]
     assert (b <= a + 1).all()  # shading only darkens
     assert (b < a - 10).any()  # and does darken the sides turned away

@@ -36,11 +36,28 @@ def look_options(command):
                      help="A soft ground shadow, a grid floor with the shadow, or nothing."),
         click.option("--backend", type=click.Choice(["auto", "osmesa", "egl"]), default="auto",
                      show_default=True, help="OpenGL: EGL on a GPU, OSMesa (software) otherwise."),
-        click.option("--antialias/--no-antialias", default=True, show_default=True,
-                     help="4x multisampling: smooth edges (in software about 1.5x the render "
-                     "time for the cat, 3x for dense meshes)."),
+        click.option("--antialias", metavar="[fxaa|msaa|off]", default="fxaa", show_default=True,
+                     callback=_parse_antialias,
+                     help="Smooth edges. fxaa: a filter over each picture (about 4 ms at "
+                     "640x480); msaa: 4x multisampling, the most exact (in software about 2x "
+                     "the render time for the cat, 3x for dense meshes); off."),
     ]
     return functools.reduce(lambda f, d: d(f), reversed(decorators), command)
+
+
+# Batch files give flags as yes/no: for --antialias those mean fxaa/off.
+ANTIALIAS_WORDS = {"true": "fxaa", "yes": "fxaa", "on": "fxaa", "1": "fxaa",
+                   "false": "off", "no": "off", "none": "off", "0": "off"}
+
+
+def _parse_antialias(ctx, param, value):
+    from ..render import ANTIALIAS
+
+    value = str(value).strip().lower()
+    value = ANTIALIAS_WORDS.get(value, value)
+    if value not in ANTIALIAS:
+        raise click.BadParameter(f"expected one of {', '.join(ANTIALIAS)}")
+    return value
 
 
 def _parse_size(ctx, param, value):
