@@ -1,9 +1,9 @@
 """Parallel rendering benchmarks: ``skincli render`` of 240 cat frames to MP4 with
 ``--jobs 1`` and ``--jobs 2``, and a 20-job ``skincli batch`` with 1 and 2 local
 workers. Wall time of whole processes, the median of a few runs, the variants run in
-turn so a change in the machine's load hits both alike; also the CPU time the
-processes used (user + system, children included), which shows how much of the cores
-one process already keeps busy.
+turn so a change in the machine's load hits both alike; also the CPU time one process
+used (user + system, children included), which shows how much of the cores it already
+keeps busy.
 
     .venv/bin/python bench/bench_parallel.py [--quick] [--runs N]
 
@@ -168,7 +168,10 @@ def rows(figures: dict) -> list:
 
 def table(figures: dict) -> str:
     render, batch = figures["render"], figures["batch"]
-    lines = ["| measurement | 1 process | 2 processes | ratio | CPU used (1 / 2) |", "|---|---|---|---|---|"]
+    # Only the one-process CPU time is known: workers forked by multiprocessing's fork
+    # server are not this benchmark's children, so their CPU time is not counted.
+    lines = ["| measurement | 1 process | 2 processes | ratio | CPU used by 1 process |",
+             "|---|---|---|---|---|"]
     for label, data, one, two in (
             (f"`skincli render` cat, {render['frames']} frames, 640x480 MP4 (--jobs)", render,
              "jobs 1", "jobs 2"),
@@ -176,7 +179,7 @@ def table(figures: dict) -> str:
              batch, "workers 1", "workers 2")):
         a, b = data[one], data[two]
         lines.append(f"| {label} | {a['median_s']:.2f} s | {b['median_s']:.2f} s | {data['ratio']:.2f}x "
-                     f"| {a['cpu_s'] / a['median_s']:.2f} / {b['cpu_s'] / b['median_s']:.2f} cores |")
+                     f"| {a['cpu_s'] / a['median_s']:.2f} cores |")
     return "\n".join(lines)
 
 

@@ -2,8 +2,11 @@
 worker runs, frames rendered by several processes and handed back in order, and the
 ``--jobs N|auto`` option of ``render`` and ``export``.
 
-Workers are started with multiprocessing's "spawn" method, never forked: a GL context
-(and numba's thread pool) must not be inherited through fork. Each worker builds its own
+Workers come from multiprocessing's fork server where the platform has one (Linux,
+macOS), else they are spawned; never forked from this process, whose GL context and
+numba thread pool must not be inherited. Rendering workers are forked from a server that
+imported pyrender and numba once (``prepare_render_workers``), so each starts in
+milliseconds instead of importing them again (~1 s of CPU each). Each worker builds its own
 state once (``setup``: e.g. a Renderer, one GL context) and then runs tasks one at a
 time, so the parent always knows which task a worker was running when it died: that
 task alone is lost and can be run again (``WorkerPool``). Results travel back through
@@ -34,13 +37,12 @@ import click
 # machine): a fixed part and a part per pixel; 640x480 comes to ~50 ms.
 FRAME_SECONDS = 0.002
 PIXEL_SECONDS = 1.5e-7
-# Starting a worker (a Python process importing numpy, pyrender and skincli, then its
-# GL context) costs about a second; below this much estimated work one process is faster.
+# Starting workers (the fork server importing numpy, pyrender and numba once, then a GL
+# context in each) costs about a second; below this much estimated work one process is
+# faster.
 PARALLEL_FROM_SECONDS = 3.0
-# Software GL (llvmpipe) already rasterizes one process's frames on a thread per core:
-# measured on 2 cores, one process kept 1.7 of them busy and two processes were no
-# faster. "auto" gives each software-rendering worker this many cores.
-SOFTWARE_GL_CORES = 2
+# What rendering workers import, loaded once by the fork server before it forks them.
+RENDER_PRELOAD = ("numpy", "skincli.render", "skincli.kernels", "numba", "pyrender")
 # OBJ text costs ~4 us a vertex per frame to format; .npz and .ply are array copies,
 # cheaper than sending the arrays between processes.
 OBJ_VERTEX_SECONDS = 4e-6
@@ -76,9 +78,8 @@ def jobs_option(command):
     return click.option(
         "-j", "--jobs", default="auto", show_default=True, metavar="N|auto", callback=parse_jobs,
         help="Worker processes, each with its own OpenGL context; frames are written in "
-        "order. auto: one per core (per two cores with software OpenGL, which spreads one "
-        "process over several), or 1 when the work is too short to gain from more "
-        "(starting a worker costs about a second).")(command)
+        "order. auto: one per core, or 1 when the work is too short to gain from more "
+        "(starting workers costs about a second).")(command)
 
 
 def choose_jobs(requested, parts: int, estimated_seconds: float, cores: int | None = None) -> int:
@@ -101,6 +102,31 @@ def frame_parts(count: int, step: int, jobs: int) -> list[slice]:
     per_part = max(1, -(-batches // max(4 * jobs, 1)))
     size = per_part * step
     return [slice(start, min(start + size, count)) for start in range(0, count, size)]
+
+
+def _context():
+    """multiprocessing's fork server where there is one, else spawn."""
+    import multiprocessing
+
+    method = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
+    return multiprocessing.get_context(method)
+
+
+def prepare_render_workers(backend: str) -> None:
+    """Start the fork server now, importing the GL stack for ``backend`` once, so that
+    it loads while this process reads the rig and fits the camera. The server keeps the
+    platform and preloads of its first start: call this before any pool starts."""
+    context = _context()
+    if context.get_start_method() != "forkserver":
+        return
+    from multiprocessing import forkserver
+
+    from .render import choose_backend
+
+    # PyOpenGL fixes its platform on import: the server imports pyrender for this one.
+    os.environ.setdefault("PYOPENGL_PLATFORM", choose_backend(backend))
+    context.set_forkserver_preload(list(RENDER_PRELOAD))
+    forkserver.ensure_running()
 
 
 def worker_environment(jobs: int) -> dict[str, str]:
@@ -192,7 +218,11 @@ def _serve(connection, environment) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     # Being stopped unwinds the task, so its writers remove their temporary files.
     signal.signal(signal.SIGTERM, _stopped)
+    # The whole environment, as a spawned process would have it: a fork server keeps
+    # the one it started with.
+    os.environ.clear()
     os.environ.update(environment)
+    _share_numba_threads(environment)
     state, failed = None, None
     try:
         setup, setup_args = connection.recv()
@@ -224,6 +254,19 @@ def _serve(connection, environment) -> None:
             return
 
 
+def _share_numba_threads(environment) -> None:
+    """A fork server's numba read NUMBA_NUM_THREADS before this worker's share was set."""
+    import sys
+
+    numba = sys.modules.get("numba")
+    threads = environment.get("NUMBA_NUM_THREADS")
+    if numba is not None and threads:
+        try:
+            numba.set_num_threads(min(int(threads), numba.config.NUMBA_NUM_THREADS))
+        except (ValueError, RuntimeError, AttributeError):
+            pass  # numba's own default stands
+
+
 class WorkerPool:
     """``count`` spawned worker processes, each running one task at a time.
 
@@ -234,11 +277,9 @@ class WorkerPool:
 
     def __init__(self, count: int, setup: Callable | None = None, setup_args: tuple = (),
                  environment: dict | None = None):
-        import multiprocessing
-
-        self._context = multiprocessing.get_context("spawn")
+        self._context = _context()
         self._setup, self._setup_args = setup, setup_args
-        self._environment = dict(environment or {})
+        self._environment = {**os.environ, **(environment or {})}
         self._workers: list[_Worker] = []
         self.replaced = 0
         try:
@@ -423,23 +464,19 @@ def ordered(pool: WorkerPool, function: Callable, items: Iterable, window: int,
 # Rendering with several processes
 
 
-def render_jobs(requested, rig, plan) -> int:
-    """Processes for rendering ``plan`` (see ``choose_jobs``); 1 when the plan cannot
-    be sent to another process (per-frame colours computed by a local function)."""
+def render_jobs(requested, frame_count: int, options) -> int:
+    """Processes for rendering ``frame_count`` frames with ``options`` (RenderOptions; see
+    ``choose_jobs``); 1 when the options cannot be sent to another process (per-frame
+    colours computed by a local function)."""
     import pickle
 
-    from .render import choose_backend
-
-    width, height = plan.options.size
-    estimate = len(plan) * (FRAME_SECONDS + PIXEL_SECONDS * width * height)
-    parts = len(frame_parts(len(plan), plan.options.chunk, 1))
-    cores = available_cores()
-    if choose_backend(plan.options.backend) == "osmesa":
-        cores //= SOFTWARE_GL_CORES
-    jobs = choose_jobs(requested, parts, estimate, cores)
+    width, height = options.size
+    estimate = frame_count * (FRAME_SECONDS + PIXEL_SECONDS * width * height)
+    parts = len(frame_parts(frame_count, options.chunk, 1))
+    jobs = choose_jobs(requested, parts, estimate)
     if jobs > 1:
         try:
-            pickle.dumps(plan.options)
+            pickle.dumps(options)
         except (pickle.PicklingError, AttributeError, TypeError):
             return 1
     return jobs
@@ -470,6 +507,7 @@ def frames_in_order(rig, plan, jobs: int = 1) -> Iterator:
         yield from render_frames(rig, plan)
         return
     parts = frame_parts(len(plan), plan.options.chunk, jobs)
+    prepare_render_workers(plan.options.backend)
     with WorkerPool(jobs, _render_setup, (rig, plan), worker_environment(jobs)) as pool:
         results = ordered(pool, _render_part, parts, window=jobs + 1)
         try:

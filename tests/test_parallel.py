@@ -60,17 +60,13 @@ def test_auto_uses_one_process_for_short_work_and_explicit_counts_are_capped():
     assert choose_jobs(2, parts=1, estimated_seconds=60) == 1
 
 
-def test_auto_gives_software_gl_two_cores_a_worker(arm_rig):
-    """llvmpipe already renders one process's frames on every core."""
-    from skincli.render import RenderOptions, plan_render
+def test_auto_renders_long_clips_with_a_worker_per_core():
+    from skincli.render import RenderOptions
 
-    long = plan_render(arm_rig, np.linspace(0, 1, 2000),
-                       RenderOptions(size=(640, 480), backend="osmesa", animation="bend"))
-    assert parallel.render_jobs("auto", arm_rig, long) == max(1, parallel.available_cores() // 2)
-    short = plan_render(arm_rig, np.linspace(0, 1, 20),
-                        RenderOptions(size=(640, 480), backend="osmesa", animation="bend"))
-    assert parallel.render_jobs("auto", arm_rig, short) == 1
-    assert parallel.render_jobs(2, arm_rig, short) == 1  # 20 frames: one part
+    options = RenderOptions(size=(640, 480), backend="osmesa")
+    assert parallel.render_jobs("auto", 2000, options) == parallel.available_cores()
+    assert parallel.render_jobs("auto", 20, options) == 1
+    assert parallel.render_jobs(2, 20, options) == 1  # 20 frames: one part
 
 
 def test_bad_jobs_values_are_usage_errors(tmp_path, capsys):

@@ -101,23 +101,39 @@ def check_output(output: str) -> None:
     check_writable(output, 1 if str(output).lower().endswith(".png") else 2)
 
 
-def write_frames(ctx, rig, plan, output: str, fps: float, jobs=1) -> None:
-    """Render ``plan`` into ``output`` with a progress bar; print where it went. jobs:
-    worker processes (a number or "auto", see skincli.parallel)."""
+def batch_takes_over(ctx) -> bool:
+    """Whether ``skincli batch`` runs this command and renders its plan itself."""
+    return (ctx.find_root().obj or {}).get("write_frames") is not None
+
+
+def render_workers(ctx, jobs, frame_count: int, options) -> int:
+    """Worker processes for rendering (``parallel.render_jobs``); when more than one,
+    their fork server starts now, loading the GL stack while the camera is fitted."""
+    from ..parallel import prepare_render_workers, render_jobs
+
+    if batch_takes_over(ctx):
+        return 1
+    workers = render_jobs(jobs, frame_count, options)
+    if workers > 1:
+        prepare_render_workers(options.backend)
+    return workers
+
+
+def write_frames(ctx, rig, plan, output: str, fps: float, workers: int = 1) -> None:
+    """Render ``plan`` into ``output`` with a progress bar; print where it went. workers:
+    processes (see ``render_workers``)."""
     import contextlib
 
-    from ..parallel import frames_in_order, render_jobs
+    from ..parallel import frames_in_order
     from ..progress import Progress, note
     from ..write import open_writer
 
-    take_over = (ctx.find_root().obj or {}).get("write_frames")
-    if take_over is not None:  # skincli batch renders the plan itself, in chunks
-        return take_over(ctx, rig, plan, output, fps)
+    if batch_takes_over(ctx):  # skincli batch renders the plan itself, in chunks
+        return ctx.find_root().obj["write_frames"](ctx, rig, plan, output, fps)
     quiet = is_quiet(ctx)
     count = len(plan)
     writer = open_writer(output, fps, count)  # bad output names fail before rendering
     progress = Progress(count, "frames", quiet or count < 2)
-    workers = render_jobs(jobs, rig, plan)
     with writer, contextlib.closing(frames_in_order(rig, plan, workers)) as frames:
         for image in frames:
             writer.write(image)
@@ -185,6 +201,10 @@ def render_command(ctx, rig, mesh, skeleton, animation_files, weights, animation
     output = output or default_output(rig, ".mp4")
     check_output(output)
     view = view_of(view_name, azimuth, elevation, distance, orbit)
+    if jobs != "auto" and jobs > 1 and not batch_takes_over(ctx):
+        from ..parallel import prepare_render_workers
+
+        prepare_render_workers(backend)  # loads while the rig is read
     loaded = load_rig(ctx, rig, mesh, skeleton, animation_files, weights)
     if loaded.mesh is None and mode == "skin":
         from ..progress import note
@@ -205,7 +225,8 @@ def render_command(ctx, rig, mesh, skeleton, animation_files, weights, animation
         options.vertex_colors = dominant_colors(loaded, max_influences)
     if mode == "distortion":
         show_distortion(loaded, options)
-    write_frames(ctx, loaded, plan_render(loaded, times, options), output, rate, jobs)
+    workers = render_workers(ctx, jobs, len(times), options)
+    write_frames(ctx, loaded, plan_render(loaded, times, options), output, rate, workers)
 
 
 def show_distortion(rig, options) -> None:
