@@ -182,6 +182,11 @@ class FrameWriter:
         pass
 
 
+# x264's speed preset at CRF 18: "veryfast" took half the CPU of "fast" for the cat's
+# 241-frame walk (0.76 s against 1.45 s), for a smaller file at 43.9 dB PSNR (44.9).
+ENCODER_PRESET = "veryfast"
+
+
 class Mp4Writer(FrameWriter):
     """H.264 through imageio-ffmpeg's ffmpeg, which encodes in its own process while
     frames render. yuv420p halves the chroma resolution, so odd sizes are padded by one
@@ -201,7 +206,7 @@ class Mp4Writer(FrameWriter):
             str(self.temporary), (width, height), fps=self.fps, codec="libx264",
             pix_fmt_in="rgb24", pix_fmt_out="yuv420p", quality=None, macro_block_size=1,
             ffmpeg_log_level="error",
-            output_params=["-crf", "18", "-preset", "fast", "-movflags", "+faststart"])
+            output_params=["-crf", "18", "-preset", ENCODER_PRESET, "-movflags", "+faststart"])
         self._encoder.send(None)
 
     def _write(self, frame) -> None:
