@@ -41,8 +41,8 @@ PIXEL_SECONDS = 1.5e-7
 # context in each) costs about a second; below this much estimated work one process is
 # faster.
 PARALLEL_FROM_SECONDS = 3.0
-# What rendering workers import, loaded once by the fork server before it forks them.
-RENDER_PRELOAD = ("numpy", "skincli.render", "skincli.kernels", "numba", "pyrender")
+# Loaded once by the fork server before it forks rendering workers (see the module).
+RENDER_PRELOAD = ("skincli.preload",)
 # OBJ text costs ~4 us a vertex per frame to format; .npz and .ply are array copies,
 # cheaper than sending the arrays between processes.
 OBJ_VERTEX_SECONDS = 4e-6

@@ -299,3 +299,12 @@ def test_auto_spreads_only_obj_text_over_processes():
     assert parallel.export_jobs("auto", cat, ".ply", 5000) == 1
     assert parallel.export_jobs("auto", cat, ".obj", 5000) == parallel.available_cores()
     assert parallel.export_jobs("auto", cat, ".obj", 10) == 1
+
+
+def test_the_fork_servers_preload_survives_modules_that_cannot_load():
+    """An error while preloading would end the fork server, and every worker with it."""
+    script = ("import sys; sys.modules['pyrender'] = None; sys.modules['numba'] = None; "
+              "import skincli.preload; print('loaded')")
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                            cwd=ROOT, timeout=120)
+    assert result.returncode == 0 and result.stdout.strip() == "loaded", result.stderr

@@ -1,0 +1,25 @@
+"""Imported once by the fork server that starts rendering workers
+(``parallel.prepare_render_workers``): what every worker needs, so that each forked
+worker starts with it loaded. Nothing here may fail: the fork server dies with the
+first error of a preloaded module, and every worker with it. A module that cannot load
+is left for the worker to import, which then reports the error as one line."""
+
+import importlib
+import os
+
+
+def _load() -> None:
+    for name in ("numpy", "skincli.render", "skincli.kernels", "numba"):
+        try:
+            importlib.import_module(name)
+        except Exception:
+            pass
+    try:
+        from skincli.render import import_pyrender
+
+        import_pyrender(os.environ.get("PYOPENGL_PLATFORM", "auto"))
+    except Exception:
+        pass
+
+
+_load()
