@@ -268,7 +268,8 @@ def _share_numba_threads(environment) -> None:
 
 
 class WorkerPool:
-    """``count`` spawned worker processes, each running one task at a time.
+    """``count`` worker processes (forked by the fork server, or spawned), each running
+    one task at a time.
 
     ``setup(*setup_args)`` runs once in each worker and its result is passed as the
     first argument of every task function there: ``function(state, *args)``. Functions
