@@ -7,9 +7,10 @@ change at 45 degrees (whose even staircase reads as the least jagged).
 
 Why here and not in a shader or multisampling: software GL (llvmpipe) shades every
 sample of a multisampled frame, so 4x multisampling costs about twice a plain frame;
-and a full-screen shader pays for its longest path at every pixel. Only 1-3% of the
-pixels of a typical frame lie on an edge, so walking those in numpy costs a few ms.
-Pixels away from edges are returned exactly as drawn.
+and a full-screen shader pays for its longest path at every pixel (measured: 17 ms a
+640x480 frame with no edge at all). Only 1-3% of the pixels of a typical frame lie on
+an edge, so walking those in numpy costs about 4 ms. Pixels away from edges are
+returned exactly as drawn.
 
 Measured against a 64-sample supersampled picture of the cat, edge pixels are off by
 about two thirds as much as without antialiasing; 4x multisampling, by about 40%.
@@ -28,6 +29,9 @@ SUBPIX = 0.75
 # Pixels stepped along an edge at each step of the search for its ends (preset 12).
 SEARCH_STEPS = (1.0, 1.5, 2.0, 4.0, 12.0)
 LUMA_WEIGHTS = np.array([0.299, 0.587, 0.114], dtype=np.float32) / 255
+# The least contrast that makes an edge, by the brightest level around a pixel (0..255).
+EDGE_LEVELS = np.maximum(np.ceil(np.arange(256) * EDGE_THRESHOLD - 1e-9),
+                         round(255 * EDGE_THRESHOLD_MIN)).astype(np.uint8)
 
 
 def luma(image: np.ndarray) -> np.ndarray:
@@ -61,9 +65,7 @@ def edge_pixels(brightness: np.ndarray):
     for neighbour in (levels[1:-1, :-2], levels[1:-1, 2:], centre):
         np.maximum(highest, neighbour, out=highest)
         np.minimum(lowest, neighbour, out=lowest)
-    threshold = np.right_shift(highest, 3)  # range >= highest / 8, in whole levels
-    np.add(threshold, (np.bitwise_and(highest, 7) > 0), out=threshold, casting="unsafe")
-    np.maximum(threshold, round(255 * EDGE_THRESHOLD_MIN), out=threshold)
+    threshold = EDGE_LEVELS[highest]
     np.subtract(highest, lowest, out=highest)
     rows, cols = np.nonzero(highest >= threshold)
     return rows, cols, np.pad(brightness, 1, mode="edge")
