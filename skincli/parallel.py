@@ -222,6 +222,13 @@ def _serve(connection, environment) -> None:
     # the one it started with.
     os.environ.clear()
     os.environ.update(environment)
+    # numba's thread pool takes a multiprocessing lock when the start method has "fork"
+    # in its name; the fork server's is a named semaphore that a stopped worker leaves
+    # behind, and the resource tracker warns of it at exit. Under "spawn" it takes none
+    # (this worker never starts processes of its own).
+    import multiprocessing
+
+    multiprocessing.set_start_method("spawn", force=True)
     _share_numba_threads(environment)
     state, failed = None, None
     try:
