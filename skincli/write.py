@@ -284,6 +284,10 @@ class PngWriter(FrameWriter):
         self._png = None
 
 
+def _write_png(path: Path, frame: np.ndarray) -> None:
+    path.write_bytes(encode_png(frame))
+
+
 def encode_png(frame: np.ndarray) -> bytes:
     from PIL import Image
 
@@ -295,7 +299,13 @@ def encode_png(frame: np.ndarray) -> bytes:
 class SequenceWriter(FrameWriter):
     """Numbered PNGs into a temporary folder beside the target folder; at the end the
     folder is renamed into place, or, when the target folder exists, its files are
-    moved in one by one (other files there are left alone)."""
+    moved in one by one (other files there are left alone).
+
+    Encoding a 640x480 PNG takes about 10 ms, a third of a rendered frame: it runs in a
+    thread (Pillow compresses without holding the GIL) while the next frame renders, at
+    most ``PENDING`` frames behind; an error there surfaces at the next frame."""
+
+    PENDING = 2
 
     def __init__(self, path, fps, frame_count):
         super().__init__(path, fps, frame_count)
@@ -313,15 +323,37 @@ class SequenceWriter(FrameWriter):
         return Path(os.path.abspath(text.rstrip("/" + os.sep) or "."))
 
     def _start(self) -> None:
+        from concurrent.futures import ThreadPoolExecutor
+
         self._created = _make_parent(self.folder)
         self.temporary.mkdir()
+        self._encoder = ThreadPoolExecutor(1, thread_name_prefix="skincli-png")
+        self._pending = []
 
     def _write(self, frame) -> None:
-        (self.temporary / (self.pattern % self.written)).write_bytes(encode_png(frame))
+        path = self.temporary / (self.pattern % self.written)
+        self._pending.append(self._encoder.submit(_write_png, path, frame.copy()))
+        while len(self._pending) > self.PENDING:
+            self._pending.pop(0).result()
+
+    def _finish_encoding(self, wait: bool = True) -> None:
+        encoder, self._encoder = getattr(self, "_encoder", None), None
+        if encoder is None:
+            return
+        pending, self._pending = self._pending, []
+        try:
+            for future in pending:
+                if wait:
+                    future.result()
+                else:
+                    future.cancel()
+        finally:
+            encoder.shutdown(wait=True)
 
     def commit(self) -> None:
         if not self.written:
             raise SkincliError("no frames to write", self.folder, code="OUTPUT_EMPTY")
+        self._finish_encoding()
         if not self.folder.exists():
             os.replace(self.temporary, self.folder)
             return
@@ -330,6 +362,7 @@ class SequenceWriter(FrameWriter):
         self.temporary.rmdir()
 
     def abort(self) -> None:
+        self._finish_encoding(wait=False)
         shutil.rmtree(self.temporary, ignore_errors=True)
 
     @property

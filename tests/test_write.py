@@ -151,6 +151,32 @@ def test_failure_part_way_leaves_nothing_and_keeps_the_old_output(tmp_path, name
         assert [p.name for p in tmp_path.iterdir()] == [name]
 
 
+def test_png_frames_are_encoded_beside_the_caller_and_its_errors_come_back(tmp_path, monkeypatch):
+    """Frames go to the encoding thread as copies (the caller may reuse its buffer); a
+    failure there (a full disk) reaches the caller and leaves no folder."""
+    from PIL import Image
+
+    from skincli import write as write_module
+
+    buffer = frames(1)[0]
+    with open_writer(tmp_path / "seq" / "%02d.png", 10, 3) as writer:
+        for value in (10, 20, 30):
+            buffer[:] = value
+            writer.write(buffer)
+    for index, value in enumerate((10, 20, 30)):
+        assert (np.asarray(Image.open(tmp_path / "seq" / f"{index:02d}.png")) == value).all()
+
+    def full_disk(path, frame):
+        if path.name == "01.png":
+            raise OSError(28, "No space left on device", str(path))
+        path.write_bytes(b"png")
+
+    monkeypatch.setattr(write_module, "_write_png", full_disk)
+    with pytest.raises(OSError, match="No space left"):
+        write_all(tmp_path / "more" / "%02d.png", frames(6))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["seq"]
+
+
 def test_ctrl_c_part_way_leaves_nothing(tmp_path):
     with pytest.raises(KeyboardInterrupt):
         with open_writer(tmp_path / "a.mp4", 10, 5) as writer:
