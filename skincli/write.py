@@ -232,25 +232,63 @@ class Mp4Writer(FrameWriter):
         self.temporary.unlink(missing_ok=True)
 
 
+class EncodingThread:
+    """Per-frame encoding (PNG compression, GIF palettes: 10-16 ms a 640x480 frame, a
+    third of a rendered one) in one thread beside the renderer: Pillow does it without
+    holding the GIL. Calls run in order, at most ``PENDING`` behind the caller; an
+    error in one is raised at the next ``submit`` or at ``finish``."""
+
+    PENDING = 2
+
+    def __init__(self):
+        from concurrent.futures import ThreadPoolExecutor
+
+        self._executor = ThreadPoolExecutor(1, thread_name_prefix="skincli-encode")
+        self._pending = []
+        self.results = []  # of the calls done, in order
+
+    def submit(self, function, *args) -> None:
+        self._pending.append(self._executor.submit(function, *args))
+        while len(self._pending) > self.PENDING:
+            self.results.append(self._pending.pop(0).result())
+
+    def finish(self) -> list:
+        """Every call's result, in order, once all are done."""
+        try:
+            while self._pending:
+                self.results.append(self._pending.pop(0).result())
+        finally:
+            self._executor.shutdown(wait=True)
+        return self.results
+
+    def cancel(self) -> None:
+        for future in self._pending:
+            future.cancel()
+        self._pending = []
+        self._executor.shutdown(wait=True)
+
+
 class GifWriter(FrameWriter):
     """Animated GIF with Pillow. Each frame is reduced to its own 256-colour palette as
-    it arrives (1 byte a pixel kept until the end: Pillow writes a GIF in one go)."""
+    it arrives, in an EncodingThread (1 byte a pixel kept until the end: Pillow writes a
+    GIF in one go)."""
 
     def __init__(self, path, fps, frame_count):
         super().__init__(path, fps, frame_count)
-        self._frames = []
+        self._encoder = None
+
+    def _start(self) -> None:
+        self._encoder = EncodingThread()
 
     def _write(self, frame) -> None:
-        from PIL import Image
-
-        self._frames.append(Image.fromarray(frame).quantize(
-            colors=256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE))
+        self._encoder.submit(_palette_image, frame.copy())
 
     def commit(self) -> None:
-        if not self._frames:
+        if not self.written:
             raise SkincliError("no frames to write", self.target, code="OUTPUT_EMPTY")
+        encoder, self._encoder = self._encoder, None
+        first, *rest = encoder.finish()
         buffer = io.BytesIO()
-        first, *rest = self._frames
         # GIF delays are in hundredths of a second.
         first.save(buffer, format="GIF", save_all=True, append_images=rest, loop=0,
                    duration=max(2, round(100 / self.fps)) * 10, optimize=False, disposal=1)
@@ -258,10 +296,18 @@ class GifWriter(FrameWriter):
 
         self._created = _make_parent(self.target)
         atomic_write_bytes(self.target, buffer.getvalue())
-        self._frames = []
 
     def abort(self) -> None:
-        self._frames = []
+        if self._encoder is not None:
+            self._encoder.cancel()
+            self._encoder = None
+
+
+def _palette_image(frame: np.ndarray):
+    from PIL import Image
+
+    return Image.fromarray(frame).quantize(colors=256, method=Image.Quantize.MEDIANCUT,
+                                           dither=Image.Dither.NONE)
 
 
 class PngWriter(FrameWriter):
@@ -299,13 +345,8 @@ def encode_png(frame: np.ndarray) -> bytes:
 class SequenceWriter(FrameWriter):
     """Numbered PNGs into a temporary folder beside the target folder; at the end the
     folder is renamed into place, or, when the target folder exists, its files are
-    moved in one by one (other files there are left alone).
-
-    Encoding a 640x480 PNG takes about 10 ms, a third of a rendered frame: it runs in a
-    thread (Pillow compresses without holding the GIL) while the next frame renders, at
-    most ``PENDING`` frames behind; an error there surfaces at the next frame."""
-
-    PENDING = 2
+    moved in one by one (other files there are left alone). Frames are compressed in an
+    EncodingThread."""
 
     def __init__(self, path, fps, frame_count):
         super().__init__(path, fps, frame_count)
@@ -313,6 +354,7 @@ class SequenceWriter(FrameWriter):
         name = Path(str(path)).name
         self.pattern = name if PATTERN.search(name) else "%04d.png"
         self.temporary = _temporary_name(self.folder)
+        self._encoder = None
 
     @staticmethod
     def folder_of(path) -> Path:
@@ -323,37 +365,19 @@ class SequenceWriter(FrameWriter):
         return Path(os.path.abspath(text.rstrip("/" + os.sep) or "."))
 
     def _start(self) -> None:
-        from concurrent.futures import ThreadPoolExecutor
-
         self._created = _make_parent(self.folder)
         self.temporary.mkdir()
-        self._encoder = ThreadPoolExecutor(1, thread_name_prefix="skincli-png")
-        self._pending = []
+        self._encoder = EncodingThread()
 
     def _write(self, frame) -> None:
         path = self.temporary / (self.pattern % self.written)
-        self._pending.append(self._encoder.submit(_write_png, path, frame.copy()))
-        while len(self._pending) > self.PENDING:
-            self._pending.pop(0).result()
-
-    def _finish_encoding(self, wait: bool = True) -> None:
-        encoder, self._encoder = getattr(self, "_encoder", None), None
-        if encoder is None:
-            return
-        pending, self._pending = self._pending, []
-        try:
-            for future in pending:
-                if wait:
-                    future.result()
-                else:
-                    future.cancel()
-        finally:
-            encoder.shutdown(wait=True)
+        self._encoder.submit(_write_png, path, frame.copy())
 
     def commit(self) -> None:
         if not self.written:
             raise SkincliError("no frames to write", self.folder, code="OUTPUT_EMPTY")
-        self._finish_encoding()
+        encoder, self._encoder = self._encoder, None
+        encoder.finish()
         if not self.folder.exists():
             os.replace(self.temporary, self.folder)
             return
@@ -362,7 +386,9 @@ class SequenceWriter(FrameWriter):
         self.temporary.rmdir()
 
     def abort(self) -> None:
-        self._finish_encoding(wait=False)
+        if self._encoder is not None:
+            self._encoder.cancel()
+            self._encoder = None
         shutil.rmtree(self.temporary, ignore_errors=True)
 
     @property

@@ -151,20 +151,25 @@ def test_failure_part_way_leaves_nothing_and_keeps_the_old_output(tmp_path, name
         assert [p.name for p in tmp_path.iterdir()] == [name]
 
 
-def test_png_frames_are_encoded_beside_the_caller_and_its_errors_come_back(tmp_path, monkeypatch):
-    """Frames go to the encoding thread as copies (the caller may reuse its buffer); a
+def test_frames_are_encoded_beside_the_caller_and_its_errors_come_back(tmp_path, monkeypatch):
+    """PNG and GIF frames go to the encoding thread as copies (the caller may reuse its buffer); a
     failure there (a full disk) reaches the caller and leaves no folder."""
     from PIL import Image
 
     from skincli import write as write_module
 
     buffer = frames(1)[0]
-    with open_writer(tmp_path / "seq" / "%02d.png", 10, 3) as writer:
-        for value in (10, 20, 30):
-            buffer[:] = value
-            writer.write(buffer)
+    for name in ("seq/%02d.png", "a.gif"):
+        with open_writer(tmp_path / name, 10, 3) as writer:
+            for value in (10, 20, 30):
+                buffer[:] = value
+                writer.write(buffer)
     for index, value in enumerate((10, 20, 30)):
         assert (np.asarray(Image.open(tmp_path / "seq" / f"{index:02d}.png")) == value).all()
+    gif = Image.open(tmp_path / "a.gif")
+    for index, value in enumerate((10, 20, 30)):
+        gif.seek(index)
+        assert (np.asarray(gif.convert("RGB")) == value).all()
 
     def full_disk(path, frame):
         if path.name == "01.png":
@@ -174,7 +179,7 @@ def test_png_frames_are_encoded_beside_the_caller_and_its_errors_come_back(tmp_p
     monkeypatch.setattr(write_module, "_write_png", full_disk)
     with pytest.raises(OSError, match="No space left"):
         write_all(tmp_path / "more" / "%02d.png", frames(6))
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["seq"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.gif", "seq"]
 
 
 def test_ctrl_c_part_way_leaves_nothing(tmp_path):
