@@ -215,21 +215,7 @@ def _serve(connection, environment) -> None:
     """A worker's life: build its state from the first message, then run tasks until
     told to stop or the parent goes away. Ctrl-C is the parent's to handle (it stops the
     workers)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    # Being stopped unwinds the task, so its writers remove their temporary files.
-    signal.signal(signal.SIGTERM, _stopped)
-    # The whole environment, as a spawned process would have it: a fork server keeps
-    # the one it started with.
-    os.environ.clear()
-    os.environ.update(environment)
-    # numba's thread pool takes a multiprocessing lock when the start method has "fork"
-    # in its name; the fork server's is a named semaphore that a stopped worker leaves
-    # behind, and the resource tracker warns of it at exit. Under "spawn" it takes none
-    # (this worker never starts processes of its own).
-    import multiprocessing
-
-    multiprocessing.set_start_method("spawn", force=True)
-    _share_numba_threads(environment)
+    _become_worker(environment)
     state, failed = None, None
     try:
         setup, setup_args = connection.recv()
@@ -261,10 +247,24 @@ def _serve(connection, environment) -> None:
             return
 
 
-def _share_numba_threads(environment) -> None:
-    """A fork server's numba read NUMBA_NUM_THREADS before this worker's share was set."""
+def _become_worker(environment: dict) -> None:
+    """Signals, environment and threads of a freshly started worker."""
+    import multiprocessing
     import sys
 
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # Being stopped unwinds the task, so its writers remove their temporary files.
+    signal.signal(signal.SIGTERM, _stopped)
+    # The whole environment, as a spawned process would have it: a fork server keeps
+    # the one it started with.
+    os.environ.clear()
+    os.environ.update(environment)
+    # numba's thread pool takes a multiprocessing lock when the start method has "fork"
+    # in its name; the fork server's is a named semaphore that a stopped worker leaves
+    # behind, and the resource tracker warns of it at exit. Under "spawn" it takes none
+    # (this worker never starts processes of its own).
+    multiprocessing.set_start_method("spawn", force=True)
+    # A fork server's numba read NUMBA_NUM_THREADS before this worker's share was set.
     numba = sys.modules.get("numba")
     threads = environment.get("NUMBA_NUM_THREADS")
     if numba is not None and threads:
