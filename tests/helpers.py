@@ -1,8 +1,21 @@
-"""Independent reference computations for tests: plain 4x4 matrices, no skincli math."""
+"""Independent reference computations for tests: plain 4x4 matrices, no skincli math;
+and the GLB container, packed here rather than by skincli's writer."""
 
+import struct
 from pathlib import Path
 
 import numpy as np
+
+
+def pack_glb(json_text: bytes, blob: bytes | None = None) -> bytes:
+    """A GLB file: the 12-byte header, the JSON chunk padded with spaces, and (unless
+    ``blob`` is None) the BIN chunk padded with zeros."""
+    json_text += b" " * (-len(json_text) % 4)
+    body = struct.pack("<II", len(json_text), 0x4E4F534A) + json_text
+    if blob is not None:
+        blob = bytes(blob) + b"\0" * (-len(blob) % 4)
+        body += struct.pack("<II", len(blob), 0x004E4942) + blob
+    return struct.pack("<4sII", b"glTF", 2, 12 + len(body)) + body
 
 
 def quat_to_matrix_reference(q):

@@ -34,6 +34,7 @@ import skincli
 from skincli import diagnose
 from skincli.errors import SkincliError
 from tests.conftest import ARM, ROOT, SHARED
+from tests.helpers import pack_glb
 
 BAD = ROOT / "tests" / "data" / "bad"
 GLTF_FIXTURES = SHARED / "fixtures" / "gltf"
@@ -219,13 +220,7 @@ def dumps(doc: dict) -> bytes:
 
 
 def glb_bytes(doc: dict, blob: bytes | None) -> bytes:
-    text = dumps(doc)
-    text += b" " * (-len(text) % 4)
-    body = struct.pack("<II", len(text), 0x4E4F534A) + text
-    if blob is not None:
-        blob = blob + b"\0" * (-len(blob) % 4)
-        body += struct.pack("<II", len(blob), 0x004E4942) + blob
-    return struct.pack("<4sII", b"glTF", 2, 12 + len(body)) + body
+    return pack_glb(dumps(doc), blob)
 
 
 def glb_sections(data: bytes) -> list[int]:

@@ -18,6 +18,7 @@ import pytest
 
 from skincli.errors import SkincliError
 from skincli.formats.gltf import read_gltf
+from tests.helpers import pack_glb
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "fixtures"
 GLTF = SHARED / "gltf"
@@ -133,12 +134,7 @@ class Builder:
 
     def glb(self, path) -> Path:
         self.doc["buffers"] = [{"byteLength": len(self.blob)}]
-        text = json.dumps(self.doc).encode()
-        text += b" " * (-len(text) % 4)
-        blob = bytes(self.blob) + b"\0" * (-len(self.blob) % 4)
-        body = (struct.pack("<II", len(text), 0x4E4F534A) + text
-                + struct.pack("<II", len(blob), 0x004E4942) + blob)
-        Path(path).write_bytes(struct.pack("<4sII", b"glTF", 2, 12 + len(body)) + body)
+        Path(path).write_bytes(pack_glb(json.dumps(self.doc).encode(), self.blob))
         return Path(path)
 
     def gltf(self, path, embedded=False) -> Path:

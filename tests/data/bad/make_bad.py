@@ -17,11 +17,15 @@ from __future__ import annotations
 import base64
 import json
 import struct
+import sys
 from pathlib import Path
 
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parents[2]))  # the repository, for tests.helpers when run alone
+from tests.helpers import pack_glb  # noqa: E402
+
 ARM = HERE.parent / "arm"
 FLOAT, UBYTE, USHORT, UINT = 5126, 5121, 5123, 5125
 DATA_URI = "data:application/octet-stream;base64,"
@@ -88,12 +92,7 @@ class Model:
     def glb_bytes(self) -> bytes:
         if not self.doc["buffers"]:
             self.doc["buffers"] = [{"byteLength": len(self.blob)}]
-        text = json.dumps(self.doc).encode()
-        text += b" " * (-len(text) % 4)
-        blob = bytes(self.blob) + b"\0" * (-len(self.blob) % 4)
-        body = (struct.pack("<II", len(text), 0x4E4F534A) + text
-                + struct.pack("<II", len(blob), 0x004E4942) + blob)
-        return struct.pack("<4sII", b"glTF", 2, 12 + len(body)) + body
+        return pack_glb(json.dumps(self.doc).encode(), self.blob)
 
 
 def gltf(edit=None) -> str:
@@ -178,12 +177,6 @@ def glb_bin_first() -> bytes:
     json_length = struct.unpack_from("<I", data, 12)[0]
     json_chunk, bin_chunk = data[12:20 + json_length], data[20 + json_length:]
     return data[:12] + bin_chunk + json_chunk
-
-
-def glb_json(text: bytes) -> bytes:
-    text += b" " * (-len(text) % 4)
-    body = struct.pack("<II", len(text), 0x4E4F534A) + text
-    return struct.pack("<4sII", b"glTF", 2, 12 + len(body)) + body
 
 
 JSON_SYNTAX = '{\n  "asset": {"version": "2.0"},\n  "nodes": [{"name": "a"},]\n}\n'
@@ -298,7 +291,7 @@ CASES = [
      "BIN chunk before JSON"),
     ("glb_no_bin.glb", glb_without_bin(), "BUFFER_MISSING_GLB_DATA", "error", "buffer 0",
      "buffer without uri and no BIN chunk"),
-    ("glb_json_syntax.glb", glb_json(JSON_SYNTAX.encode()), "INVALID_JSON", "error",
+    ("glb_json_syntax.glb", pack_glb(JSON_SYNTAX.encode()), "INVALID_JSON", "error",
      "line 3 column 27", "JSON syntax error inside a GLB"),
     # JSON
     ("json_syntax.gltf", JSON_SYNTAX, "INVALID_JSON", "error", "line 3 column 27",
