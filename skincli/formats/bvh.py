@@ -33,7 +33,7 @@ import numpy as np
 from .. import quat, validate
 from ..errors import Findings, SkincliError
 from ..rig import Clip, Rig, Skeleton
-from .text import read_text
+from .text import finite_floats, read_text
 
 MAX_JOINTS = 65536
 MAX_FRAMES = 10_000_000
@@ -78,14 +78,7 @@ class _Reader:
         return index if index < len(self.lines) else None
 
     def numbers(self, line_no: int, words: list[str]) -> list[float]:
-        try:
-            values = [float(w) for w in words]
-        except ValueError:
-            bad = next(w for w in words if not _is_number(w))
-            raise self.error(line_no, f"{bad!r} is not a number", "FILE_SYNTAX") from None
-        if not all(np.isfinite(values)):
-            raise self.error(line_no, "NaN or infinite value", "ACCESSOR_NON_FINITE")
-        return values
+        return finite_floats(words, line_no, self.error)
 
 
 def read_bvh(path) -> Rig:
@@ -384,11 +377,3 @@ def local_transforms(joints: list[_Joint], offsets: np.ndarray, values: np.ndarr
 def _is_whole(word: str) -> bool:
     """ASCII digits only: str.isdigit() also accepts '²', which int() refuses."""
     return re.fullmatch(r"[0-9]+", word) is not None
-
-
-def _is_number(word: str) -> bool:
-    try:
-        float(word)
-        return True
-    except ValueError:
-        return False

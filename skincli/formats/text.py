@@ -110,14 +110,7 @@ class Lines:
         return self.floats(self.line_no, [word])[0]
 
     def floats(self, line_no: int, words: list[str]) -> list[float]:
-        try:
-            values = [float(w) for w in words]
-        except ValueError:
-            bad = next(w for w in words if not _is_float(w))
-            raise self.error(line_no, f"{bad!r} is not a number", "FILE_SYNTAX") from None
-        if not all(np.isfinite(values)):
-            raise self.error(line_no, "NaN or infinite value", "ACCESSOR_NON_FINITE")
-        return values
+        return finite_floats(words, line_no, self.error)
 
     def number_table(self, rows: int, columns: int, what: str) -> np.ndarray:
         """The next ``rows`` lines as a (rows, columns) float array, fast when they are
@@ -149,6 +142,19 @@ def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
     return mask
+
+
+def finite_floats(words: list[str], line_no: int, error) -> list[float]:
+    """The words of line ``line_no`` as numbers; ``error(line_no, message, code)`` makes
+    the exception raised for a word that is not a number, or for NaN or infinity."""
+    try:
+        values = [float(w) for w in words]
+    except ValueError:
+        bad = next(w for w in words if not _is_float(w))
+        raise error(line_no, f"{bad!r} is not a number", "FILE_SYNTAX") from None
+    if not all(np.isfinite(values)):
+        raise error(line_no, "NaN or infinite value", "ACCESSOR_NON_FINITE")
+    return values
 
 
 def _is_float(word: str) -> bool:
