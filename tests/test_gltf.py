@@ -653,19 +653,20 @@ def test_animation_problems(tmp_path):
     def sampler(**changes):
         return lambda b: b.doc["animations"][0]["samplers"][0].update(changes)
 
-    def times(values):
+    def sampler_data(key, values):
+        """Overwrite the start of the first sampler's input or output accessor."""
         def mutate(b):
-            accessor = b.doc["accessors"][b.doc["animations"][0]["samplers"][0]["input"]]
-            view = b.doc["bufferViews"][accessor["bufferView"]]
-            b.blob[view["byteOffset"]:view["byteOffset"] + 8] = np.array(values, "<f4").tobytes()
+            accessor = b.doc["accessors"][b.doc["animations"][0]["samplers"][0][key]]
+            start = b.doc["bufferViews"][accessor["bufferView"]]["byteOffset"]
+            data = np.array(values, "<f4").tobytes()
+            b.blob[start:start + len(data)] = data
         return mutate
 
+    def times(values):
+        return sampler_data("input", values)
+
     def rotations(values):
-        def mutate(b):
-            accessor = b.doc["accessors"][b.doc["animations"][0]["samplers"][0]["output"]]
-            view = b.doc["bufferViews"][accessor["bufferView"]]
-            b.blob[view["byteOffset"]:view["byteOffset"] + 32] = np.array(values, "<f4").tobytes()
-        return mutate
+        return sampler_data("output", values)
 
     expect_error(simple_file(tmp_path, mutate=times([1.0, 1.0])),
                  "ACCESSOR_ANIMATION_INPUT_NON_INCREASING")
