@@ -982,15 +982,12 @@ def _patch_renderer(renderer, unlit: set, in_front: set, antialias: str) -> None
 
     def read(scene, flags):
         width, height = renderer._main_fb_dims
-        source = renderer._main_fb
-        if antialias == "msaa":
+        if renderer._main_fb_ms != renderer._main_fb:  # resolve the multisamples
             GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, renderer._main_fb_ms)
             GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, renderer._main_fb)
             GL.glBlitFramebuffer(0, 0, width, height, 0, 0, width, height,
                                  GL.GL_COLOR_BUFFER_BIT, GL.GL_NEAREST)
-        else:
-            source = renderer._main_fb_ms  # drawn without a resolve step
-        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, source)
+        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, renderer._main_fb)
         channels, layout = (4, GL.GL_RGBA) if flags & RenderFlags.RGBA else (3, GL.GL_RGB)
         buffer = GL.glReadPixels(0, 0, width, height, layout, GL.GL_UNSIGNED_BYTE)
         color = np.frombuffer(buffer, dtype=np.uint8).reshape(height, width, channels)[::-1]
@@ -1018,9 +1015,12 @@ def _patch_renderer(renderer, unlit: set, in_front: set, antialias: str) -> None
         if renderer._main_fb is not None:
             return
         width, height = renderer.viewport_width, renderer.viewport_height
-        renderer._main_fb, renderer._main_cb, renderer._main_db = _framebuffer(width, height, 0)
-        renderer._main_fb_ms, renderer._main_cb_ms, renderer._main_db_ms = _framebuffer(
-            width, height, MSAA_SAMPLES if antialias == "msaa" else 0)
+        plain = _framebuffer(width, height, 0)
+        renderer._main_fb, renderer._main_cb, renderer._main_db = plain
+        # Without multisampling pyrender draws straight into the framebuffer read back
+        # (it deletes both sets of ids; GL ignores a name deleted twice).
+        multisampled = _framebuffer(width, height, MSAA_SAMPLES) if antialias == "msaa" else plain
+        renderer._main_fb_ms, renderer._main_cb_ms, renderer._main_db_ms = multisampled
         renderer._main_fb_dims = (width, height)
 
     programs = {}
