@@ -2,9 +2,10 @@
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
+EXTRAS ?= fast,generate,dask,test
 export PYOPENGL_PLATFORM ?= osmesa
 
-.PHONY: setup system-deps test test-fast demo bench lint cat clean
+.PHONY: setup system-deps test test-fast test-stress demo bench lint cat clean upgrade-deps
 
 setup: system-deps $(BIN)/skincli
 	@$(BIN)/python -c "import os; os.environ['PYOPENGL_PLATFORM']='osmesa'; \
@@ -16,10 +17,11 @@ system-deps:
 	  if [ "$$(id -u)" = 0 ]; then apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libosmesa6; \
 	  else echo "libosmesa6 is missing: run 'sudo apt-get install libosmesa6'"; exit 1; fi; fi
 
-$(BIN)/skincli: pyproject.toml
+# The tested versions of every dependency (constraints.txt), not the newest ones.
+$(BIN)/skincli: pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q -e ".[fast,generate,dask,test]"
+	$(BIN)/pip install -q -c constraints.txt --upgrade pip
+	$(BIN)/pip install -q -c constraints.txt -e ".[$(EXTRAS)]"
 	@touch $@
 
 test:
@@ -27,6 +29,22 @@ test:
 
 test-fast:
 	$(BIN)/python -m pytest -x -m "not slow"
+
+# The whole suite three times in a row while another process keeps every core busy:
+# what a shared CI machine does to timing. Any failure stops it.
+test-stress:
+	$(BIN)/python tools/stress.py -- $(BIN)/python -m pytest -p no:cacheprovider
+
+# Newest versions the ranges in pyproject.toml allow, the whole suite, then (only if it
+# passed) constraints.txt rewritten with what was tested.
+upgrade-deps:
+	$(BIN)/pip install -q --upgrade pip
+	$(BIN)/pip install -q --upgrade --upgrade-strategy eager -e ".[$(EXTRAS)]"
+	$(BIN)/python -m pytest
+	@{ sed -n '1,/^pip==/p' constraints.txt | sed '$$d'; \
+	   echo "pip==$$($(BIN)/pip --version | cut -d' ' -f2)"; \
+	   $(BIN)/pip freeze --exclude-editable | grep -v '^#'; } > constraints.txt.new
+	@mv constraints.txt.new constraints.txt && echo "constraints.txt updated; commit it"
 
 demo:
 	$(BIN)/skincli render -o cat.mp4

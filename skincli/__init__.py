@@ -6,12 +6,28 @@
     vertices = rig.deform(pose)             # (V, 3) skinned positions
 
 Conventions (quaternion order, column vectors, Y up) are in ``skincli.conventions``.
+The names below are imported on first use, so ``import skincli`` (and the command
+line's start) costs no numpy import.
 """
+
+import importlib
 
 from .errors import SkincliError
 from .load import default_rig_path, load
-from .rig import Clip, Mesh, Pose, Rig, Skeleton, Skin
 
 __all__ = ["load", "default_rig_path", "Rig", "Skeleton", "Clip", "Skin", "Mesh", "Pose",
            "SkincliError"]
 __version__ = "0.1.0"
+
+_HOMES = {"Rig": ".rig", "Skeleton": ".rig", "Clip": ".rig", "Skin": ".rig", "Mesh": ".rig",
+          "Pose": ".rig"}
+
+
+def __getattr__(name):
+    if name in _HOMES:
+        return getattr(importlib.import_module(_HOMES[name], __name__), name)
+    raise AttributeError(f"module 'skincli' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(list(globals()) + __all__)

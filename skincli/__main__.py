@@ -1,5 +1,28 @@
+"""The ``skincli`` command (``python -m skincli`` runs the same).
+
+A Ctrl-C while Python is still importing numpy, click and the rest must not print a
+traceback: until ``cli.main`` installs its own handler, SIGINT and SIGTERM only set the
+flag that ``main`` checks first. (The library itself never touches signal handlers.)
+"""
+
+import signal
 import sys
 
-from .cli import main
+from .progress import INTERRUPTED
 
-sys.exit(main())
+
+def _remember(signum, frame):
+    INTERRUPTED.set()
+
+
+def main() -> int:
+    from .cli import main as cli_main
+
+    return cli_main()
+
+
+signal.signal(signal.SIGINT, _remember)
+signal.signal(signal.SIGTERM, _remember)
+
+if __name__ == "__main__":
+    sys.exit(main())

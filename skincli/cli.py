@@ -61,8 +61,11 @@ def cli(ctx, debug, quiet, strict):
     With no RIG argument the commands use the bundled cat (assets/cat). A RIG is a
     native rig folder, a glTF 2.0 file (.glb/.gltf) or a BVH file.
     """
+    from .progress import set_quiet
+
     ctx.ensure_object(dict)
     ctx.obj.update(debug=debug, quiet=quiet, strict=strict)
+    set_quiet(quiet)
 
 
 def main(argv=None) -> int:
@@ -73,8 +76,14 @@ def main(argv=None) -> int:
     if argv is None:  # the real command: `kill` cleans up as Ctrl-C does (temporaries go)
         signal.signal(signal.SIGTERM, _interrupted)
         signal.signal(signal.SIGINT, _interrupted)
+        if INTERRUPTED.is_set():  # Ctrl-C while Python was still starting (__main__)
+            click.echo("skincli: interrupted", err=True)
+            return 130
     try:
-        cli.main(args=args, prog_name="skincli", standalone_mode=False)
+        # make_context + invoke rather than cli.main, which prints an empty line to
+        # stderr before turning Ctrl-C into Abort.
+        with cli.make_context("skincli", args) as ctx:
+            cli.invoke(ctx)
     except click.exceptions.Abort:
         click.echo("skincli: interrupted", err=True)
         return 130

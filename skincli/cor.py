@@ -21,21 +21,17 @@ unless both vertices weight the same two bones, so the sum runs per bone pair ov
 the vertices and triangles that have both, and vertices with equal weights share one
 center (it depends on the weights alone).
 
-Centers are cached on disk (``cached_centers``): beside the rig, or in the user cache
-when the rig's folder is read-only, keyed by a hash of the rest mesh and the weights.
+Centers are cached on disk (``cached_centers``) in skincli's cache folder
+(``skincli.cache``), keyed by a hash of the rest mesh and the weights.
 """
 
 from __future__ import annotations
 
 import hashlib
-import io
-import os
-import stat
-from pathlib import Path
 
 import numpy as np
 
-from . import quat
+from . import cache, quat
 from .dqs import blended_rotations, bone_rotations
 from .rig import Mesh, Skin
 from .skin import blend_matrices
@@ -52,12 +48,11 @@ _BLOCK = 1 << 21
 
 
 def center_of_rotation_blend(mesh: Mesh, skin: Skin, indices, weights, bone_matrices,
-                             with_normals: bool = True, cache_dir=None):
+                             with_normals: bool = True):
     """Skin ``mesh`` with optimized centers of rotation. indices, weights (V, K) (after
     any influence limit; ``skin`` itself is not needed beyond them); bone_matrices
-    (..., B, 4, 4). ``cache_dir`` is the rig's file or folder, beside which the centers
-    are cached. Returns positions (..., V, 3) and normals (..., V, 3) or None."""
-    centers = cached_centers(mesh.vertices, mesh.faces, indices, weights, cache_dir)
+    (..., B, 4, 4). Returns positions (..., V, 3) and normals (..., V, 3) or None."""
+    centers = cached_centers(mesh.vertices, mesh.faces, indices, weights)
     return center_of_rotation_skin(mesh.vertices, mesh.normals if with_normals else None,
                                    centers, indices, weights, bone_matrices)
 
@@ -193,73 +188,16 @@ def cache_key(vertices, faces, indices, weights, sigma: float = SIGMA, epsilon: 
     return digest.hexdigest()
 
 
-def user_cache_dir() -> Path:
-    """``SKINCLI_CACHE_DIR``, else ``$XDG_CACHE_HOME/skincli``, else ``~/.cache/skincli``."""
-    if os.environ.get("SKINCLI_CACHE_DIR"):
-        return Path(os.environ["SKINCLI_CACHE_DIR"])
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "skincli"
-
-
-def cache_folders(rig_path) -> list[Path]:
-    """Where a rig's centers may be cached, in order: its folder (a rig folder itself, or
-    the folder of a rig file), then the user cache."""
-    folders = []
-    if rig_path is not None and Path(rig_path).exists():  # never a folder made up here
-        path = Path(rig_path)
-        folders.append(path if path.is_dir() else path.parent)
-    return folders + [user_cache_dir()]
-
-
-def _writable(folder: Path) -> bool:
-    """A folder we may write: it grants write permission, and its mode says so too
-    (root passes os.access everywhere, but a read-only fixture folder must stay clean)."""
-    try:
-        return os.access(folder, os.W_OK) and bool(folder.stat().st_mode & stat.S_IWUSR)
-    except OSError:
-        return False
-
-
-def cached_centers(vertices, faces, indices, weights, rig_path=None) -> np.ndarray:
-    """``optimized_centers``, read from the cache when a valid entry exists, else computed
-    and written to the first writable cache folder (nowhere if none is)."""
+def cached_centers(vertices, faces, indices, weights) -> np.ndarray:
+    """``optimized_centers``, from skincli's cache (``skincli.cache``) when it holds them
+    for exactly this mesh and these weights, else computed and stored there."""
     key = cache_key(vertices, faces, indices, weights)
-    name = f".skincli-cor-{key}.npz"
-    folders = cache_folders(rig_path)
-    for folder in folders:
-        centers = _read_entry(folder / name, key, len(vertices))
-        if centers is not None:
+    entry = cache.load_arrays("cor", key)
+    if entry is not None:
+        centers = entry.get("centers")
+        if (centers is not None and centers.shape == (len(vertices), 3)
+                and np.all(np.isfinite(centers))):
             return centers
     centers = optimized_centers(vertices, faces, indices, weights)
-    for folder in folders:
-        if _write_entry(folder, name, key, centers):
-            break
+    cache.store_arrays("cor", key, centers=centers)
     return centers
-
-
-def _read_entry(path: Path, key: str, vertex_count: int):
-    if not path.is_file():
-        return None
-    try:
-        with np.load(path, allow_pickle=False) as entry:
-            centers = entry["centers"]
-            valid = (str(entry["key"]) == key and centers.shape == (vertex_count, 3)
-                     and np.all(np.isfinite(centers)))
-    except (OSError, ValueError, KeyError):
-        return None  # damaged or foreign: recompute and overwrite
-    return centers if valid else None
-
-
-def _write_entry(folder: Path, name: str, key: str, centers: np.ndarray) -> bool:
-    from .formats.text import atomic_write_bytes
-
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        if not _writable(folder):
-            return False
-        buffer = io.BytesIO()
-        np.savez(buffer, centers=centers, key=np.array(key))
-        atomic_write_bytes(folder / name, buffer.getvalue())
-        return True
-    except OSError:
-        return False

@@ -14,6 +14,12 @@ returned exactly as drawn.
 
 Measured against a 64-sample supersampled picture of the cat, edge pixels are off by
 about two thirds as much as without antialiasing; 4x multisampling, by about 40%.
+
+The same picture gives the same bytes on every CPU: luma is an exact integer sum divided
+once, and everything after it is elementwise IEEE arithmetic (+, -, *, /, comparisons),
+which numpy's SIMD paths round alike. (A float32 dot product for luma, as before, is
+summed in an order that depends on the CPU's vector width; its last-bit differences
+flipped the filter's tie-breaking comparisons between AVX2 and AVX-512 machines.)
 """
 
 from __future__ import annotations
@@ -28,15 +34,20 @@ EDGE_THRESHOLD_MIN = 0.0312
 SUBPIX = 0.75
 # Pixels stepped along an edge at each step of the search for its ends (preset 12).
 SEARCH_STEPS = (1.0, 1.5, 2.0, 4.0, 12.0)
-LUMA_WEIGHTS = np.array([0.299, 0.587, 0.114], dtype=np.float32) / 255
+# Rec. 601 luma weights in thousandths: 299 R + 587 G + 114 B is exact in int32.
+LUMA_WEIGHTS = (299, 587, 114)
+LUMA_SCALE = np.float32(255 * sum(LUMA_WEIGHTS))
 # The least contrast that makes an edge, by the brightest level around a pixel (0..255).
 EDGE_LEVELS = np.maximum(np.ceil(np.arange(256) * EDGE_THRESHOLD - 1e-9),
                          round(255 * EDGE_THRESHOLD_MIN)).astype(np.uint8)
 
 
 def luma(image: np.ndarray) -> np.ndarray:
-    """(H, W) float32 in 0..1 of an (H, W, 3|4) uint8 picture (sRGB values, as FXAA wants)."""
-    return image[..., :3] @ LUMA_WEIGHTS
+    """(H, W) float32 in 0..1 of an (H, W, 3|4) uint8 picture (sRGB values, as FXAA wants):
+    an exact integer weighted sum, divided once, so every CPU gives the same bits."""
+    red, green, blue = (image[..., c].astype(np.int32) for c in range(3))
+    total = red * LUMA_WEIGHTS[0] + green * LUMA_WEIGHTS[1] + blue * LUMA_WEIGHTS[2]
+    return total.astype(np.float32) / LUMA_SCALE
 
 
 def bilinear(values: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:

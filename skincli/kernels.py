@@ -16,10 +16,9 @@ matrices in one pass, parallel over frames, bit for bit what ``pose`` computes i
 
 numba is an optional extra (``pip install skincli[fast]``). It is imported on the first
 kernel call, never at import time, so the command line starts fast; compiled code is
-cached on disk (``cache=True``: ``skincli/__pycache__`` for a source or editable install,
-numba's user cache dir for a read-only one), so a new process loads it in ~0.3 s
-instead of compiling for seconds. ``SKINCLI_NO_NUMBA=1`` forces the numpy paths.
-Processes that share the cores (``--jobs``) should call ``set_thread_count(1)``.
+cached on disk in skincli's cache folder (``skincli.cache``, subfolder ``numba``), so a
+new process loads it in ~0.3 s instead of compiling for seconds. ``SKINCLI_NO_NUMBA=1``
+forces the numpy paths.
 """
 
 from __future__ import annotations
@@ -205,14 +204,30 @@ def _kernels():
         else:
             if "NUMBA_THREADING_LAYER" not in os.environ:
                 numba.config.THREADING_LAYER = _THREADING_LAYER
+            cached = _use_skincli_cache(numba)
             _prange = numba.prange
-            _write_matrix = numba.njit(inline="always", cache=True)(_write_matrix)
-            options = dict(parallel=True, cache=True, nogil=True, error_model="numpy")
+            _write_matrix = numba.njit(inline="always", cache=cached)(_write_matrix)
+            options = dict(parallel=True, cache=cached, nogil=True, error_model="numpy")
             _compiled = {"lbs": numba.njit(fastmath=_FASTMATH, **options)(_lbs_kernel),
                          # FK is cheap: plain IEEE arithmetic keeps it identical to numpy.
                          "fk": numba.njit(fastmath=False, **options)(_fk_kernel)}
             _apply_thread_count()
     return _compiled or None
+
+
+def _use_skincli_cache(numba) -> bool:
+    """Point numba's on-disk cache at skincli's cache folder (``skincli.cache``), not
+    the package's own ``__pycache__``, unless NUMBA_CACHE_DIR chooses a folder; False
+    (compile without caching) when no folder can be written."""
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return True
+    from . import cache
+
+    folder = cache.writable_folder("numba")
+    if folder is None:
+        return False
+    numba.config.CACHE_DIR = str(folder)
+    return True
 
 
 def _kernel():

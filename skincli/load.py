@@ -9,9 +9,12 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .errors import SkincliError
-from .rig import Rig
+
+if TYPE_CHECKING:  # the rig model imports numpy; `import skincli` stays light
+    from .rig import Rig
 
 READERS = {".glb": "gltf", ".gltf": "gltf", ".bvh": "bvh"}
 

@@ -24,6 +24,7 @@ the pictures are the same bytes as with ``--jobs 1``.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import threading
@@ -112,6 +113,28 @@ def _context():
     return multiprocessing.get_context(method)
 
 
+@contextlib.contextmanager
+def interrupts_deferred():
+    """Ctrl-C (SIGINT) held back while processes start, so that they are born ignoring it
+    (a blocked signal stays blocked across fork and exec, and the fork server and its
+    workers never unblock it): a Ctrl-C that lands while the fork server is still
+    importing pyrender must not print its traceback. The parent gets the signal as soon
+    as the block ends. multiprocessing's resource tracker, which the fork server needs,
+    is started first: it blocks and then unblocks SIGINT around its own start, which
+    would undo this block."""
+    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    from multiprocessing import resource_tracker
+
+    resource_tracker.ensure_running()
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
 def prepare_render_workers(backend: str) -> None:
     """Start the fork server now, importing the GL stack for ``backend`` once, so that
     it loads while this process reads the rig and fits the camera. The server keeps the
@@ -126,7 +149,8 @@ def prepare_render_workers(backend: str) -> None:
     # PyOpenGL fixes its platform on import: the server imports pyrender for this one.
     os.environ.setdefault("PYOPENGL_PLATFORM", choose_backend(backend))
     context.set_forkserver_preload(list(RENDER_PRELOAD))
-    forkserver.ensure_running()
+    with interrupts_deferred():
+        forkserver.ensure_running()
 
 
 def worker_environment(jobs: int) -> dict[str, str]:
@@ -303,7 +327,8 @@ class WorkerPool:
         parent_end, child_end = self._context.Pipe()
         process = self._context.Process(target=_serve, args=(child_end, self._environment),
                                          daemon=True, name="skincli-worker")
-        process.start()
+        with interrupts_deferred():
+            process.start()
         child_end.close()
         return _Worker(process, parent_end)
 

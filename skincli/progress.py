@@ -11,6 +11,17 @@ import time
 # too, but a library that clears errors in C code (or catches every exception) can
 # swallow it; every long loop advances a Progress, which raises it again.
 INTERRUPTED = threading.Event()
+# Set by the command line's --quiet: notes from deep inside the library stay silent too.
+_quiet = False
+
+
+def set_quiet(quiet: bool) -> None:
+    global _quiet
+    _quiet = bool(quiet)
+
+
+def is_quiet() -> bool:
+    return _quiet
 
 
 class Progress:

@@ -21,6 +21,7 @@ scale, so every colour handed to it here is float.
 from __future__ import annotations
 
 import glob
+import math
 import os
 import sys
 from dataclasses import dataclass, field, replace
@@ -343,7 +344,8 @@ def _dilate(field: np.ndarray) -> np.ndarray:
 def _blur(field: np.ndarray, sigma: float) -> np.ndarray:
     """Separable Gaussian blur (sigma in cells), zero outside."""
     radius = int(np.ceil(2.5 * sigma))
-    kernel = np.exp(-0.5 * (np.arange(-radius, radius + 1) / sigma) ** 2)
+    # math.exp, not np.exp: numpy's AVX-512 exp rounds differently from the C library's.
+    kernel = np.array([math.exp(-0.5 * (i / sigma) ** 2) for i in range(-radius, radius + 1)])
     kernel /= kernel.sum()
     for axis in (0, 1):
         padded = np.pad(field, [(radius, radius) if a == axis else (0, 0) for a in (0, 1)])
@@ -487,8 +489,7 @@ def frame_geometry(rig, times: np.ndarray, options: RenderOptions, with_normals:
             if rig.skin is None:
                 raise SkincliError("has no skin: use --mode bind", rig.source, code="NO_SKIN")
             positions, normals = deform(rig.mesh, rig.skin, pose, options.skinning,
-                                        options.max_influences, with_normals=with_normals,
-                                        cache_dir=rig.source)
+                                        options.max_influences, with_normals=with_normals)
         yield positions, normals, pose.translations
 
 

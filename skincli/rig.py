@@ -270,6 +270,5 @@ class Rig:
 
         if self.mesh is None or self.skin is None:
             raise SkincliError("has no skinned mesh to deform", self.source, code="NO_MESH")
-        positions, skinned_normals = deform(self.mesh, self.skin, pose, method, max_influences,
-                                            cache_dir=self.source)
+        positions, skinned_normals = deform(self.mesh, self.skin, pose, method, max_influences)
         return (positions, skinned_normals) if normals else positions

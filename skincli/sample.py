@@ -47,11 +47,18 @@ def _hermite(p0, m0, p1, m1, u, span):
             + (-2 * u3 + 3 * u2) * p1 + (u3 - u2) * span * m1)
 
 
+def _dot4(a, b):
+    """Σ a_i b_i over the last axis of 4, summed in a fixed order: the same bits on
+    every CPU (a SIMD dot product sums in an order that depends on the vector width)."""
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2] + a[..., 3] * b[..., 3]
+
+
 def _slerp_keys(a, b, u):
     """quat.slerp(a, b, u) for keys a, b (T, J, 4) and one u (T,) per time: the same
     formula with fewer passes over (T, J, 4) arrays. The hemisphere flip goes into b's
-    weight instead of negating b, and sin(theta) is sqrt(1 - dot^2)."""
-    dot = np.einsum("...i,...i->...", a, b)
+    weight instead of negating b, and sin(theta) is sqrt(1 - dot^2). On a key (u = 0
+    or 1) the weights are exactly 1 and 0, so a sampled key is the key itself."""
+    dot = _dot4(a, b)
     flip = dot < 0
     dot = np.minimum(np.abs(dot), 1.0)
     theta = np.arccos(dot)
@@ -66,6 +73,10 @@ def _slerp_keys(a, b, u):
     if small.any():  # nearly equal keys (a joint at rest): lerp, exact to second order
         np.copyto(wa, np.broadcast_to(1.0 - uu, wa.shape), where=small)
         np.copyto(wb, np.broadcast_to(uu, wb.shape), where=small)
+    on_key = (u == 0.0) | (u == 1.0)
+    if on_key.any():
+        wa[on_key] = 1.0 - u[on_key, None]
+        wb[on_key] = u[on_key, None]
     np.negative(wb, out=wb, where=flip)
     # Weights repeated to (T, J, 4) make the products contiguous, same-shape ufunc calls
     # (twice as fast as broadcasting over an axis of 4).
@@ -74,7 +85,11 @@ def _slerp_keys(a, b, u):
     other = np.repeat(wb, 4).reshape(b.shape)
     other *= b
     result += other
-    result /= np.repeat(np.sqrt(np.einsum("...i,...i->...", result, result)), 4).reshape(a.shape)
+    # Keys are unit already: only blends are renormalized.
+    blend = result if not on_key.any() else result[~on_key]
+    blend /= np.repeat(np.sqrt(_dot4(blend, blend)), 4).reshape(blend.shape)
+    if on_key.any():
+        result[~on_key] = blend
     return result
 
 

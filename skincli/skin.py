@@ -87,9 +87,8 @@ def linear_blend_numpy(vertices, normals, indices, weights, bone_matrices):
 
 
 def deform(mesh: Mesh, skin: Skin, pose: Pose, method: str = "lbs",
-           max_influences: int | None = None, with_normals: bool = True, cache_dir=None):
-    """Skin ``mesh`` with ``skin`` in ``pose`` by ``method`` (lbs, dqs or cor).
-    ``cache_dir``: the rig's file or folder, beside which ``cor`` caches its centers."""
+           max_influences: int | None = None, with_normals: bool = True):
+    """Skin ``mesh`` with ``skin`` in ``pose`` by ``method`` (lbs, dqs or cor)."""
     indices, weights = limit_influences(skin.indices, skin.weights, max_influences)
     normals = mesh.normals if with_normals else None
     if method == "lbs":
@@ -104,5 +103,5 @@ def deform(mesh: Mesh, skin: Skin, pose: Pose, method: str = "lbs",
         from .cor import center_of_rotation_blend
 
         return center_of_rotation_blend(mesh, skin, indices, weights,
-                                        skinning_matrices(pose, skin), with_normals, cache_dir)
+                                        skinning_matrices(pose, skin), with_normals)
     raise SkincliError(f"unknown skinning method {method!r}; choose from {', '.join(METHODS)}")

@@ -7,6 +7,10 @@ from pathlib import Path
 import pytest
 
 os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
+# numba's compiled kernels stay in the user's cache between test runs (compiling them
+# takes seconds); everything else skincli caches goes to a folder of this session.
+os.environ.setdefault("NUMBA_CACHE_DIR", str(Path(os.environ.get("XDG_CACHE_HOME")
+                                                  or Path.home() / ".cache") / "skincli" / "numba"))
 
 ROOT = Path(__file__).resolve().parent.parent
 SHARED = ROOT.parent / "shared"
@@ -16,6 +20,19 @@ CAT = ROOT / "assets" / "cat"
 
 def pytest_configure(config):
     config.addinivalue_line("markers", "slow: takes more than a few seconds")
+
+
+@pytest.fixture(autouse=True, scope="session")
+def session_cache(tmp_path_factory):
+    """skincli's cache folder for this test session (tests never write the user's)."""
+    folder = tmp_path_factory.mktemp("skincli-cache")
+    previous = os.environ.get("SKINCLI_CACHE_DIR")
+    os.environ["SKINCLI_CACHE_DIR"] = str(folder)
+    yield folder
+    if previous is None:
+        os.environ.pop("SKINCLI_CACHE_DIR", None)
+    else:
+        os.environ["SKINCLI_CACHE_DIR"] = previous
 
 
 @pytest.fixture

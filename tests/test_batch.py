@@ -440,7 +440,14 @@ def test_a_scheduler_and_workers_started_with_the_dask_commands(tmp_path, refere
                                  "--no-dashboard"], env=env, stdout=subprocess.DEVNULL,
                                 stderr=subprocess.DEVNULL)]
     try:
-        time.sleep(2)
+        deadline = time.monotonic() + 120
+        while True:  # until the scheduler takes connections
+            try:
+                socket.create_connection(("127.0.0.1", port), timeout=1).close()
+                break
+            except OSError:
+                assert time.monotonic() < deadline and started[0].poll() is None, "no scheduler"
+                time.sleep(0.1)
         started.append(subprocess.Popen([dask, "worker", address, "--nworkers", "2", "--nthreads", "1",
                                          "--no-dashboard"], env=env, stdout=subprocess.DEVNULL,
                                         stderr=subprocess.DEVNULL))

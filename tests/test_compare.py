@@ -2,7 +2,6 @@
 differing where the methods differ (the twist rig's candy wrapper), written as one PNG or
 a video of the right length; the distortion view adds its colour bar."""
 
-import shutil
 
 import numpy as np
 import pytest
@@ -19,20 +18,11 @@ LOOK = ("--size", f"{PANEL[0]}x{PANEL[1]}", "--floor", "none", "--background", "
         "--backend", "osmesa")
 
 
-@pytest.fixture(autouse=True)
-def cor_cache(tmp_path, monkeypatch):
-    """CoR centers go to a test folder, not the user's cache."""
-    monkeypatch.setenv("SKINCLI_CACHE_DIR", str(tmp_path / "cache"))
-
-
 @pytest.fixture
-def twist(tmp_path):
-    """A copy of the twist rig: CoR caches its centres beside the rig, not in the repo."""
+def twist():
     if not TWIST.is_dir():
         pytest.skip("assets/twist is not built")
-    copy = tmp_path / "rig"
-    shutil.copytree(TWIST, copy, ignore=shutil.ignore_patterns(".skincli-cor-*"))
-    return copy
+    return TWIST
 
 
 def cli(capsys, *args):
@@ -201,4 +191,4 @@ def test_an_error_mid_render_leaves_no_output_and_keeps_the_old_file(capsys, tmp
     status, err = cli(capsys, "compare", twist, "-a", "twist", *LOOK, "-o", out)
     assert status == 1 and "the GPU caught fire" in err
     assert out.read_bytes() == b"previous video"
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["rig", "twist.mp4"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["twist.mp4"]

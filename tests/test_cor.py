@@ -193,65 +193,76 @@ def counted(monkeypatch):
     return calls
 
 
-def test_second_call_reads_the_cache_beside_the_rig(tmp_path, counted, user_cache):
+def cache_entries(folder):
+    return sorted((folder / "cor").glob("*.npz"))
+
+
+def test_second_call_reads_the_cache(counted, user_cache):
     vertices, faces, indices, weights = bumpy_grid(np.random.default_rng(5))
-    rig = tmp_path / "rig"
-    rig.mkdir()
-    first = cor.cached_centers(vertices, faces, indices, weights, rig)
-    second = cor.cached_centers(vertices, faces, indices, weights, rig)
+    first = cor.cached_centers(vertices, faces, indices, weights)
+    second = cor.cached_centers(vertices, faces, indices, weights)
     assert len(counted) == 1
     np.testing.assert_array_equal(first, second)
-    assert len(list(rig.glob(".skincli-cor-*.npz"))) == 1 and not user_cache.exists()
-    # A rig file's cache goes in its folder too; a path that does not exist is no folder.
-    (rig / "model.glb").touch()
-    cor.cached_centers(vertices, faces, indices, weights, rig / "model.glb")
-    assert len(counted) == 1
-    cor.cached_centers(vertices, faces, indices, weights, tmp_path / "missing" / "model.glb")
-    assert len(counted) == 2 and not (tmp_path / "missing").exists()
-    assert len(list(user_cache.glob(".skincli-cor-*.npz"))) == 1
+    assert len(cache_entries(user_cache)) == 1
 
 
-def test_changed_weights_or_mesh_recompute(tmp_path, counted):
+def test_the_cache_folder_follows_xdg_when_not_set(tmp_path, counted, monkeypatch):
+    from skincli import cache
+
+    monkeypatch.delenv("SKINCLI_CACHE_DIR")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert cache.folder() == tmp_path / "xdg" / "skincli"
+    monkeypatch.delenv("XDG_CACHE_HOME")
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert cache.folder() == tmp_path / "home" / ".cache" / "skincli"
+    vertices, faces, indices, weights = bumpy_grid(np.random.default_rng(9))
+    cor.cached_centers(vertices, faces, indices, weights)
+    assert len(cache_entries(tmp_path / "home" / ".cache" / "skincli")) == 1
+
+
+def test_changed_weights_or_mesh_recompute(counted, user_cache):
     vertices, faces, indices, weights = bumpy_grid(np.random.default_rng(6))
-    first = cor.cached_centers(vertices, faces, indices, weights, tmp_path)
+    first = cor.cached_centers(vertices, faces, indices, weights)
     changed = weights.copy()
     changed[0] = [0.5, 0.25, 0.25]
-    second = cor.cached_centers(vertices, faces, indices, changed, tmp_path)
+    second = cor.cached_centers(vertices, faces, indices, changed)
     assert len(counted) == 2 and not np.array_equal(first[0], second[0])
-    cor.cached_centers(vertices * 2.0, faces, indices, weights, tmp_path)
+    cor.cached_centers(vertices * 2.0, faces, indices, weights)
     assert len(counted) == 3
-    assert len(list(tmp_path.glob(".skincli-cor-*.npz"))) == 3
+    assert len(cache_entries(user_cache)) == 3
 
 
-def test_read_only_rig_folder_falls_back_to_the_user_cache(tmp_path, counted, user_cache):
+def test_unwritable_cache_computes_and_says_so_once(tmp_path, counted, monkeypatch, capsys):
+    from skincli import cache
+
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    monkeypatch.setenv("SKINCLI_CACHE_DIR", str(blocker / "cache"))
+    monkeypatch.setattr(cache, "_warned", set())
     vertices, faces, indices, weights = bumpy_grid(np.random.default_rng(7))
-    rig = tmp_path / "read-only"
-    rig.mkdir()
-    rig.chmod(0o555)
-    try:
-        cor.cached_centers(vertices, faces, indices, weights, rig)
-        cor.cached_centers(vertices, faces, indices, weights, rig)
-        assert list(rig.iterdir()) == []
-    finally:
-        rig.chmod(0o755)
-    assert len(counted) == 1 and len(list(user_cache.glob(".skincli-cor-*.npz"))) == 1
-
-
-def test_damaged_cache_entry_is_recomputed(tmp_path, counted):
-    vertices, faces, indices, weights = bumpy_grid(np.random.default_rng(8))
-    expected = cor.cached_centers(vertices, faces, indices, weights, tmp_path)
-    (entry,) = tmp_path.glob(".skincli-cor-*.npz")
-    entry.write_bytes(b"not a numpy file")
-    np.testing.assert_array_equal(cor.cached_centers(vertices, faces, indices, weights, tmp_path), expected)
+    first = cor.cached_centers(vertices, faces, indices, weights)
+    second = cor.cached_centers(vertices, faces, indices, weights)
+    np.testing.assert_array_equal(first, second)
     assert len(counted) == 2
-    np.testing.assert_array_equal(cor.cached_centers(vertices, faces, indices, weights, tmp_path), expected)
+    notes = [line for line in capsys.readouterr().err.splitlines() if "cache" in line]
+    assert len(notes) == 1 and "cannot write the cache folder" in notes[0]
+
+
+def test_damaged_cache_entry_is_recomputed(counted, user_cache):
+    vertices, faces, indices, weights = bumpy_grid(np.random.default_rng(8))
+    expected = cor.cached_centers(vertices, faces, indices, weights)
+    (entry,) = cache_entries(user_cache)
+    entry.write_bytes(b"not a numpy file")
+    np.testing.assert_array_equal(cor.cached_centers(vertices, faces, indices, weights), expected)
+    assert len(counted) == 2
+    np.testing.assert_array_equal(cor.cached_centers(vertices, faces, indices, weights), expected)
     assert len(counted) == 2
 
 
 # ---------------------------------------------------------------- whole rigs
 
 
-def test_arm_deforms_end_to_end(tmp_path):
+def test_arm_deforms_end_to_end(tmp_path, user_cache):
     import skincli
 
     shutil.copytree(ARM, tmp_path / "arm")
@@ -259,7 +270,8 @@ def test_arm_deforms_end_to_end(tmp_path):
     pose = rig.sample(np.linspace(0.0, 1.0, 5), animation="bend")
     positions, normals = rig.deform(pose, method="cor", normals=True)
     assert positions.shape == (5, rig.mesh.vertex_count, 3)
-    assert len(list((tmp_path / "arm").glob(".skincli-cor-*.npz"))) == 1
+    assert len(cache_entries(user_cache)) == 1
+    assert sorted(p.name for p in (tmp_path / "arm").iterdir()) == sorted(p.name for p in ARM.iterdir())
     np.testing.assert_allclose(rig.deform(rig.bind_pose(), method="cor"), rig.mesh.vertices, atol=1e-9)
     np.testing.assert_allclose(np.linalg.norm(normals, axis=-1), 1.0, atol=1e-12)
     single = rig.skin.weights.max(axis=1) > 1 - 1e-12
@@ -276,6 +288,6 @@ def test_fox_deforms_end_to_end(shared, user_cache):
     positions, normals = rig.deform(pose, method="cor", normals=True)
     assert positions.shape == (3, rig.mesh.vertex_count, 3) and np.all(np.isfinite(positions))
     np.testing.assert_allclose(np.linalg.norm(normals, axis=-1), 1.0, atol=1e-9)
-    # ../shared is read-only: the centers went to the user cache, not beside the model.
-    assert len(list(user_cache.glob(".skincli-cor-*.npz"))) == 1
-    assert not list((shared / "fixtures" / "gltf").glob(".skincli-cor-*"))
+    # The centers went to the user cache, never beside the model.
+    assert len(cache_entries(user_cache)) == 1
+    assert not list((shared / "fixtures" / "gltf").glob(".skincli-*"))

@@ -138,7 +138,7 @@ def middle_ring(rig):
 
 def twisted_ratio(rig, method, tmp_path):
     pose = rig.sample(rig.clip("twist").times[-1], animation="twist")
-    positions, _ = deform(rig.mesh, rig.skin, pose, method, with_normals=False, cache_dir=tmp_path)
+    positions, _ = deform(rig.mesh, rig.skin, pose, method, with_normals=False)
     return area_ratio(rig.mesh.vertices, positions, rig.mesh.faces)
 
 

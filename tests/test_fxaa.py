@@ -20,16 +20,33 @@ def half_plane(slope: float, intercept: float, size=(64, 80), samples: int = 1):
     return LIGHT * (1 - below) + DARK * below
 
 
-@pytest.mark.parametrize("slope", [0.08, 0.3, -0.2, 3.5, -6.0])
-def test_a_slanted_edge_comes_near_its_area_coverage(slope):
-    intercept = 32 - slope * 40
+def edge_errors(slope: float, intercept: float):
+    """Mean absolute error against the true coverage over the edge pixels, before and
+    after FXAA, of an aliased straight edge."""
     aliased = np.rint(half_plane(slope, intercept)).astype(np.uint8)
     coverage = half_plane(slope, intercept, samples=16)
     smoothed = fxaa(aliased)
     rows, cols, _ = edge_pixels(luma(aliased))
     before = np.abs(aliased[rows, cols] - coverage[rows, cols]).mean()
     after = np.abs(smoothed[rows, cols] - coverage[rows, cols]).mean()
-    assert after < 0.6 * before
+    return before, after
+
+
+@pytest.mark.parametrize("slope", [0.08, 0.3, -0.2, 3.5, -6.0])
+def test_a_slanted_edge_comes_near_its_area_coverage(slope):
+    # The edge crosses pixels at eleven sub-pixel offsets: no single lucky placement.
+    ratios = []
+    for shift in np.linspace(-0.5, 0.5, 11):
+        before, after = edge_errors(slope, 32 + shift - slope * 40)
+        ratios.append(after / before)
+    assert max(ratios) < 0.6
+    assert np.mean(ratios) < 0.5
+
+
+def test_luma_is_the_exact_rec601_sum():
+    rgb = np.array([[[255, 255, 255], [0, 0, 0], [255, 0, 0], [1, 2, 3], [17, 200, 91]]], np.uint8)
+    expected = np.array([(299 * r + 587 * g + 114 * b) / 255000 for r, g, b in rgb[0].tolist()])
+    np.testing.assert_array_equal(luma(rgb)[0], expected.astype(np.float32))
 
 
 def test_pixels_away_from_an_edge_keep_their_exact_colour():

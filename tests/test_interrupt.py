@@ -166,3 +166,38 @@ def test_an_interrupt_a_library_swallowed_is_raised_at_the_next_step():
     finally:
         INTERRUPTED.clear()
     assert progress.done == 1
+
+
+@needs_render
+@pytest.mark.slow
+@pytest.mark.parametrize("delay", [0.1, 0.3, 0.6, 1.0, 2.0])
+def test_ctrl_c_at_any_moment_of_a_parallel_render_prints_one_line(tmp_path, delay):
+    """Ctrl-C to the whole process group of `render --jobs 2` while the fork server is
+    still importing pyrender, while workers start, or while they render: the only line is
+    `skincli: interrupted` (no traceback from any process) and nothing is left."""
+    from tests.helpers import processes_with_env
+
+    tag = f"skincli-interrupt-{os.getpid()}-{delay}"
+    env = {**os.environ, "PYOPENGL_PLATFORM": "osmesa", "SKINCLI_TEST_TAG": tag}
+    command = [*entry_point(), "-q", "render", "--fps", "240", "--size", "64x48", "--jobs", "2",
+               "-o", str(tmp_path / "out.mp4")]
+    process = subprocess.Popen(command, cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
+                               stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        time.sleep(delay)  # the moment of the interrupt is what this test varies
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGINT)
+        _, stderr = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
+    if process.returncode == 0:
+        pytest.skip(f"the render finished within {delay} s")  # a very fast machine
+    assert process.returncode == 130, stderr
+    assert stderr.splitlines() == ["skincli: interrupted"], stderr
+    deadline = time.monotonic() + 10
+    while processes_with_env(tag) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert processes_with_env(tag) == []
+    assert list(tmp_path.iterdir()) == []

@@ -239,9 +239,10 @@ def test_ctrl_c_with_jobs_stops_every_worker_and_leaves_nothing(tmp_path):
     process = subprocess.Popen(command, cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
                                stderr=subprocess.PIPE, text=True, start_new_session=True)
     deadline = time.monotonic() + 60
-    while len(processes_with_env(tag)) < 3 and time.monotonic() < deadline:  # parent + 2 workers
-        time.sleep(0.2)
-    time.sleep(1.0)
+    # parent + 2 workers, and the encoder has started the (temporary) output
+    while ((len(processes_with_env(tag)) < 3 or not any(tmp_path.iterdir()))
+           and time.monotonic() < deadline and process.poll() is None):
+        time.sleep(0.1)
     os.killpg(process.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole group
     _, err = process.communicate(timeout=60)
     assert process.returncode == 130, err

@@ -70,7 +70,7 @@ def distance_to_bones(points, joints):
 
 def posed(rig, clip, method, tmp_path):
     pose = rig.sample(rig.clip(clip).times[-1], animation=clip)
-    positions, normals = deform(rig.mesh, rig.skin, pose, method, cache_dir=tmp_path)
+    positions, normals = deform(rig.mesh, rig.skin, pose, method)
     return positions, normals, distance_to_bones(positions, pose.translations)
 
 

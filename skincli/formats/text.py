@@ -1,16 +1,14 @@
-"""Shared pieces of the line-based text readers and writers: reading with line numbers
-for error messages, and writing through a temporary file so no reader ever sees half
-a file."""
+"""Shared pieces of the line-based text readers: reading with line numbers for error
+messages, and the shortest round-trip text of numbers for the writers."""
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import SkincliError
+from ..files import atomic_write_bytes, atomic_write_text  # noqa: F401 (re-exported)
 
 
 def read_bytes(path) -> bytes:
@@ -138,12 +136,6 @@ class Lines:
         raise AssertionError("unreachable: a bad line was not found")
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
 def finite_floats(words: list[str], line_no: int, error) -> list[float]:
     """The words of line ``line_no`` as numbers; ``error(line_no, message, code)`` makes
     the exception raised for a word that is not a number, or for NaN or infinity."""
@@ -169,23 +161,3 @@ def format_numbers(values) -> str:
     """Shortest round-trip text of float64 values; identical inputs give identical text,
     which keeps generated assets reproducible bit for bit."""
     return " ".join(repr(float(v)) if v != 0 else "0" for v in np.asarray(values).ravel())
-
-
-def atomic_write_text(path, text: str) -> None:
-    atomic_write_bytes(path, text.encode("utf-8"))
-
-
-def atomic_write_bytes(path, data: bytes) -> None:
-    """Write to a temporary file beside ``path`` and rename it into place, so an error or
-    Ctrl-C never leaves a partial file and an existing file stays whole until then."""
-    path = Path(path)
-    handle, temporary = tempfile.mkstemp(dir=path.parent or ".", prefix=f".{path.name}.",
-                                         suffix=".part")
-    try:
-        with os.fdopen(handle, "wb") as stream:
-            stream.write(data)
-        os.chmod(temporary, 0o666 & ~_umask())  # mkstemp makes 0600; match a plain open()
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
