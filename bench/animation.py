@@ -35,7 +35,7 @@ def skeleton_parents(joints: int, rng) -> np.ndarray:
 
 
 def synthetic_clip(joints: int, rng):
-    from skincli.rig import Clip, Skeleton
+    from skincli.model import Clip, Skeleton
 
     parents = skeleton_parents(joints, rng)
     q = rng.normal(size=(KEYS, joints, 4))

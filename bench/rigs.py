@@ -20,7 +20,7 @@ def cat():
 
 def _two_joint_skeleton(height: float):
     """A root at the origin and a child half way up (y): the child bends the top half."""
-    from skincli.rig import Skeleton
+    from skincli.model import Skeleton
 
     translations = np.array([[0.0, 0.0, 0.0], [0.0, height / 2, 0.0]])
     rotations = np.tile([0.0, 0.0, 0.0, 1.0], (2, 1))
@@ -29,7 +29,7 @@ def _two_joint_skeleton(height: float):
 
 def _bend_clip(skeleton, keys: int = 49, fps: float = 24.0, degrees: float = 60.0):
     """The child joint bends about z from 0 to ``degrees`` and back over the clip."""
-    from skincli.rig import Clip
+    from skincli.model import Clip
 
     angle = np.radians(degrees) * np.sin(np.linspace(0.0, np.pi, keys)) ** 2
     rotations = np.tile(skeleton.rest_rotations, (keys, 1, 1))
@@ -42,7 +42,7 @@ def _bend_clip(skeleton, keys: int = 49, fps: float = 24.0, degrees: float = 60.
 def _height_skin(heights: np.ndarray, joint_height: float, blend: float):
     """Two influences per vertex: the child's weight rises smoothly over ``blend``
     around ``joint_height``; inverse binds of joints at rest (no rotation)."""
-    from skincli.rig import Skin
+    from skincli.model import Skin
 
     s = np.clip((heights - joint_height) / blend + 0.5, 0.0, 1.0)
     child = s * s * (3 - 2 * s)
@@ -59,7 +59,8 @@ def bending_ellipsoid(subdivisions: int = 7):
     over a 2 s clip of 49 keys at 24 fps."""
     import trimesh
 
-    from skincli.rig import Mesh, Rig
+    from skincli.model import Mesh
+    from skincli.rig import Rig
 
     sphere = trimesh.creation.icosphere(subdivisions=subdivisions)
     vertices = np.asarray(sphere.vertices) * [0.35, 1.0, 0.35] + [0.0, 1.0, 0.0]
@@ -80,7 +81,8 @@ def skinned_grid(rows: int = 1000, cols: int = 1000, joints: int = 24, influence
     """A rows x cols vertex sheet (1000 x 1000: 1M vertices, 2M triangles) over a chain
     of ``joints`` joints along x, each vertex weighted to its ``influences`` nearest
     joints, with a bending clip of 49 keys: a stand-in for a dense scanned character."""
-    from skincli.rig import Clip, Mesh, Rig, Skeleton, Skin
+    from skincli.model import Clip, Mesh, Skeleton, Skin
+    from skincli.rig import Rig
 
     x, z = np.meshgrid(np.linspace(0.0, 2.0, cols), np.linspace(-0.5, 0.5, rows))
     vertices = np.stack([x.ravel(), 0.1 * np.sin(3 * z.ravel()), z.ravel()], axis=1)

@@ -19,8 +19,8 @@ __all__ = ["load", "default_rig_path", "Rig", "Skeleton", "Clip", "Skin", "Mesh"
            "SkincliError"]
 __version__ = "0.1.0"
 
-_HOMES = {"Rig": ".rig", "Skeleton": ".rig", "Clip": ".rig", "Skin": ".rig", "Mesh": ".rig",
-          "Pose": ".rig"}
+_HOMES = {"Rig": ".rig", "Skeleton": ".model", "Clip": ".model", "Skin": ".model",
+          "Mesh": ".model", "Pose": ".model"}
 
 
 def __getattr__(name):

@@ -33,7 +33,7 @@ import numpy as np
 
 from . import cache, quat
 from .dqs import blended_rotations, bone_rotations
-from .rig import Mesh, Skin
+from .model import Mesh, Skin
 from .skin import blend_matrices
 
 SIGMA = 0.1

@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .rig import INTERPOLATION_NAMES, Rig
+from .model import INTERPOLATION_NAMES
+from .rig import Rig
 
 _MODE_NAMES = {code: name for name, code in INTERPOLATION_NAMES.items()}
 

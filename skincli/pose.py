@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import quat
-from .rig import Pose, Skeleton, Skin
+from .model import Pose, Skeleton, Skin
 
 
 def local_matrices(translations, rotations, scales=None) -> np.ndarray:

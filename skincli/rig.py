@@ -1,216 +1,24 @@
-"""The rig model: plain arrays for a skeleton, its clips, a skin and a mesh.
+"""``Rig``: a skeleton with its clips, mesh and skin, and the three calls of the Python
+API on top of the pipeline's steps:
 
-Nothing here knows a file format; readers in ``skincli.formats`` convert into these
-classes and writers convert out of them. Conventions: ``skincli.conventions``.
+    >>> rig = skincli.load("assets/cat")
+    >>> pose = rig.sample(0.5, animation=0)      # sample.sample_clip, then pose FK
+    >>> vertices = rig.deform(pose)              # skinning.deform
+
+The data lives in ``skincli.model``; this façade only gathers it and forwards.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import cached_property
 
 import numpy as np
 
 from .errors import Finding, SkincliError, unknown_name
-
-# Per-channel interpolation codes in Clip.interpolation.
-LINEAR, STEP, CUBICSPLINE = 0, 1, 2
-INTERPOLATION_NAMES = {"linear": LINEAR, "step": STEP, "cubicspline": CUBICSPLINE}
-# Channel columns of Clip.interpolation.
-TRANSLATION, ROTATION, SCALE = 0, 1, 2
-
-
-@dataclass(eq=False)
-class Skeleton:
-    """A joint hierarchy with each joint's rest transform relative to its parent.
-
-    names: J joint names. parents: (J,) int32, parents[j] < j, roots -1.
-    rest_translations (J, 3), rest_rotations (J, 4) unit (x, y, z, w),
-    rest_scales (J, 3) or None for no scale. The rest pose is what a clip falls back to
-    for joints it does not animate.
-    """
-
-    names: list[str]
-    parents: np.ndarray
-    rest_translations: np.ndarray
-    rest_rotations: np.ndarray
-    rest_scales: np.ndarray | None = None
-
-    def __post_init__(self):
-        self.parents = np.asarray(self.parents, dtype=np.int32)
-        if np.any(self.parents >= np.arange(len(self.parents))):
-            raise ValueError("skeleton parents must come before their children")
-
-    @property
-    def joint_count(self) -> int:
-        return len(self.names)
-
-    @cached_property
-    def depth_levels(self) -> list[np.ndarray]:
-        """Joint indices grouped by depth (roots first): forward kinematics handles one
-        level per numpy step, so its Python loop runs over depth, not joints."""
-        depth = np.zeros(self.joint_count, dtype=np.int32)
-        for j, p in enumerate(self.parents):
-            if p >= 0:
-                depth[j] = depth[p] + 1
-        return [np.flatnonzero(depth == d) for d in range(depth.max(initial=0) + 1)]
-
-    def children(self, joint: int) -> np.ndarray:
-        return np.flatnonzero(self.parents == joint)
-
-    def index(self, joint: int | str, file: str | None = None) -> int:
-        """A joint's index from its index or name; unknown names list close matches."""
-        if isinstance(joint, (int, np.integer)) or (isinstance(joint, str) and joint.isdigit()):
-            j = int(joint)
-            if not 0 <= j < self.joint_count:
-                raise SkincliError(f"joint index {j} out of range 0..{self.joint_count - 1}",
-                                   file, code="UNKNOWN_JOINT")
-            return j
-        if joint in self.names:
-            return self.names.index(joint)
-        raise unknown_name("joint", joint, self.names, file)
-
-
-@dataclass(eq=False)
-class Clip:
-    """One animation: local joint transforms at key times.
-
-    times (F,) seconds, strictly increasing. translations (F, J, 3), rotations (F, J, 4),
-    scales (F, J, 3) or None. fps: the nominal key rate, which defines "frame" units.
-    interpolation (J, 3) uint8: per joint, the LINEAR/STEP/CUBICSPLINE code of its
-    translation, rotation and scale channel. tangents: for CUBICSPLINE channels,
-    {"translation"|"rotation"|"scale": (in, out)}, each shaped like the values, in units
-    per second; rotation values on such channels are raw spline values, normalized only
-    after sampling, as glTF specifies.
-    """
-
-    name: str
-    times: np.ndarray
-    translations: np.ndarray
-    rotations: np.ndarray
-    scales: np.ndarray | None = None
-    fps: float = 30.0
-    interpolation: np.ndarray | None = None
-    tangents: dict[str, tuple[np.ndarray, np.ndarray]] | None = None
-
-    def __post_init__(self):
-        self.times = np.asarray(self.times, dtype=np.float64)
-        if self.interpolation is None:
-            self.interpolation = np.full((self.translations.shape[1], 3), LINEAR, np.uint8)
-
-    @property
-    def frame_count(self) -> int:
-        return len(self.times)
-
-    @property
-    def joint_count(self) -> int:
-        return self.translations.shape[1]
-
-    @property
-    def start(self) -> float:
-        return float(self.times[0])
-
-    @property
-    def duration(self) -> float:
-        return float(self.times[-1] - self.times[0])
-
-    def animated_joints(self, tolerance: float = 1e-9) -> np.ndarray:
-        """Indices of joints whose local transform changes during the clip."""
-        moves = np.ptp(self.translations, axis=0).max(axis=-1) > tolerance
-        # q and -q are the same rotation: compare |dot| with the first key.
-        dots = np.abs(np.sum(self.rotations * self.rotations[:1], axis=-1))
-        moves |= (1.0 - dots.min(axis=0)) > tolerance
-        if self.scales is not None:
-            moves |= np.ptp(self.scales, axis=0).max(axis=-1) > tolerance
-        return np.flatnonzero(moves)
-
-
-@dataclass(eq=False)
-class Skin:
-    """Per-vertex joint influences.
-
-    indices (V, K) int32 into the skin's bones; weights (V, K) float64, each row summing
-    to 1. joints (B,) int32: the skeleton joint of each bone. inverse_bind (B, 4, 4):
-    each bone's inverse bind matrix, taking mesh (bind) space into the bone's space.
-    For native rigs bones and joints are the same list; glTF scenes with several skins,
-    or meshes moved rigidly by a node, add bones of their own.
-    """
-
-    indices: np.ndarray
-    weights: np.ndarray
-    joints: np.ndarray
-    inverse_bind: np.ndarray
-
-    @property
-    def influence_count(self) -> int:
-        return self.indices.shape[1]
-
-    @property
-    def bone_count(self) -> int:
-        return len(self.joints)
-
-    def joint_weights(self, joint: int) -> np.ndarray:
-        """(V,) total weight of one skeleton joint on every vertex."""
-        vertex_joint = self.joints[self.indices]
-        return np.sum(np.where(vertex_joint == joint, self.weights, 0.0), axis=1)
-
-
-@dataclass(eq=False)
-class MeshGroup:
-    """A run of triangles with one material: faces[start:stop]."""
-
-    start: int
-    stop: int
-    base_color: tuple[float, float, float, float] = (0.8, 0.8, 0.8, 1.0)
-    texture: np.ndarray | None = None  # (H, W, 3|4) uint8, sampled with Mesh.uv
-    name: str = ""
-
-
-@dataclass(eq=False)
-class Mesh:
-    """A triangle mesh in bind pose. vertices (V, 3), faces (T, 3) int32, normals (V, 3)
-    unit; uv (V, 2) and colors (V, 4) optional; groups split the faces by material."""
-
-    vertices: np.ndarray
-    faces: np.ndarray
-    normals: np.ndarray | None = None
-    uv: np.ndarray | None = None
-    colors: np.ndarray | None = None
-    groups: list[MeshGroup] = field(default_factory=list)
-
-    def __post_init__(self):
-        self.vertices = np.asarray(self.vertices, dtype=np.float64)
-        self.faces = np.asarray(self.faces, dtype=np.int32).reshape(-1, 3)
-        if self.normals is None:
-            self.normals = vertex_normals(self.vertices, self.faces)
-        if not self.groups:
-            self.groups = [MeshGroup(0, len(self.faces))]
-
-    @property
-    def vertex_count(self) -> int:
-        return len(self.vertices)
-
-
-def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Area-weighted vertex normals, (..., V, 3) for vertices (..., V, 3)."""
-    a, b, c = (vertices[..., faces[:, i], :] for i in range(3))
-    face_normals = np.cross(b - a, c - a)  # length = 2 * area: the area weighting
-    normals = np.zeros_like(vertices)
-    for i in range(3):
-        np.add.at(normals, (..., faces[:, i], slice(None)), face_normals)
-    length = np.linalg.norm(normals, axis=-1, keepdims=True)
-    return normals / np.where(length > 0, length, 1.0)
-
-
-@dataclass(eq=False)
-class Pose:
-    """Global joint transforms of one or more frames: matrices (..., J, 4, 4);
-    translations (..., J, 3) and rotations (..., J, 4) are their rigid parts."""
-
-    matrices: np.ndarray
-    translations: np.ndarray
-    rotations: np.ndarray
-    times: np.ndarray | None = None
+from .model import Clip, Mesh, Pose, Skeleton, Skin
+from .pose import forward_kinematics
+from .sample import sample_clip
+from .skin import deform
 
 
 @dataclass(eq=False)
@@ -229,6 +37,9 @@ class Rig:
     name: str = "rig"
     source: str | None = None
     findings: list[Finding] = field(default_factory=list)
+    # What the file declares about itself, for inspect: e.g. {"format": "FBX 7.4",
+    # "unit": "cm", "up": "+Y", "front": "+Z"}. Coordinates are never converted.
+    metadata: dict = field(default_factory=dict)
 
     def clip(self, animation: int | str = 0) -> Clip:
         """A clip by index or name; unknown names list close matches."""
@@ -250,15 +61,10 @@ class Rig:
     def sample(self, time, animation: int | str = 0, interpolation: str | None = None,
                loop: bool = False) -> Pose:
         """Global joint transforms at ``time`` seconds (a scalar or an array of F times)."""
-        from .pose import forward_kinematics
-        from .sample import sample_clip
-
         local = sample_clip(self.clip(animation), time, interpolation, loop)
         return forward_kinematics(self.skeleton, *local, times=np.asarray(time, float))
 
     def bind_pose(self) -> Pose:
-        from .pose import forward_kinematics
-
         s = self.skeleton
         return forward_kinematics(s, s.rest_translations, s.rest_rotations, s.rest_scales)
 
@@ -266,8 +72,6 @@ class Rig:
                normals: bool = False):
         """Skinned vertex positions (V, 3), or (F, V, 3) for a pose of F frames; with
         ``normals=True`` a (positions, normals) pair."""
-        from .skin import deform
-
         if self.mesh is None or self.skin is None:
             raise SkincliError("has no skinned mesh to deform", self.source, code="NO_MESH")
         positions, skinned_normals = deform(self.mesh, self.skin, pose, method, max_influences)

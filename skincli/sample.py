@@ -11,7 +11,8 @@ from __future__ import annotations
 import numpy as np
 
 from . import quat
-from .rig import CUBICSPLINE, INTERPOLATION_NAMES, LINEAR, ROTATION, SCALE, STEP, TRANSLATION, Clip
+from .model import (CUBICSPLINE, INTERPOLATION_NAMES, LINEAR, ROTATION, SCALE, STEP, TRANSLATION,
+                    Clip)
 
 
 def wrap_times(times: np.ndarray, start: float, duration: float, loop: bool) -> np.ndarray:

@@ -13,7 +13,7 @@ import numpy as np
 
 from .errors import SkincliError
 from .pose import skinning_matrices
-from .rig import Mesh, Pose, Skin
+from .model import Mesh, Pose, Skin
 
 METHODS = ("lbs", "dqs", "cor")
 

@@ -20,7 +20,7 @@ import numpy as np
 
 from . import quat
 from .errors import Findings, SkincliError
-from .rig import CUBICSPLINE, ROTATION
+from .model import CUBICSPLINE, ROTATION
 
 Place = str | Callable[[int], str] | None
 QUATERNION_TOLERANCE = 1e-3  # |norm - 1| above this is worth a warning

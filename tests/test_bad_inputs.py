@@ -229,7 +229,7 @@ def test_strict_check_lists_the_warnings_and_fails(capsys):
 
 def test_check_rig_refuses_a_clip_for_another_skeleton(arm_rig):
     from skincli import validate
-    from skincli.rig import Clip
+    from skincli.model import Clip
 
     clip = arm_rig.animations[0]
     arm_rig.animations.append(Clip("short", clip.times, clip.translations[:, :2],
@@ -258,7 +258,7 @@ def test_check_rig_leaves_cubic_spline_rotations_raw(arm_rig):
     import numpy as np
 
     from skincli import validate
-    from skincli.rig import CUBICSPLINE, ROTATION
+    from skincli.model import CUBICSPLINE, ROTATION
 
     clip = arm_rig.animations[0]
     clip.interpolation[:, ROTATION] = CUBICSPLINE

@@ -14,7 +14,8 @@ import skincli
 from skincli.errors import SkincliError
 from skincli.formats.gltf import read_gltf
 from skincli.formats.gltf_write import write_glb
-from skincli.rig import CUBICSPLINE, LINEAR, STEP, Clip, Mesh, MeshGroup, Rig, Skeleton, Skin
+from skincli.model import CUBICSPLINE, LINEAR, STEP, Clip, Mesh, MeshGroup, Skeleton, Skin
+from skincli.rig import Rig
 
 ROOT = Path(__file__).resolve().parents[1]
 ARM = ROOT / "tests" / "data" / "arm"

@@ -16,7 +16,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from skincli import kernels, pose, quat, sample, skin
-from skincli.rig import Skeleton
+from skincli.model import Skeleton
 from tests.conftest import ROOT
 from tests.helpers import random_parents, random_unit_quaternions, trs_matrix
 

@@ -5,7 +5,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from skincli import pose, quat
-from skincli.rig import Skeleton, Skin
+from skincli.model import Skeleton, Skin
 from tests.helpers import random_parents, random_unit_quaternions, trs_matrix
 
 seeds = st.integers(0, 2**32 - 1)

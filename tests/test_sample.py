@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from skincli import quat
-from skincli.rig import CUBICSPLINE, STEP, Clip
+from skincli.model import CUBICSPLINE, STEP, Clip
 from skincli.sample import output_times, parse_frames, sample_clip
 from tests.helpers import random_unit_quaternions
 

@@ -46,7 +46,7 @@ def test_shape_joints_weights_and_clips(rig):
     np.testing.assert_allclose(middle[vertices[:, 0] >= 0.7], 1.0, atol=1e-8)
     np.testing.assert_allclose(middle[vertices[:, 0] == 0.5], 0.5, atol=1e-8)
     # Outward normals: each agrees with the area-weighted normal of its faces.
-    from skincli.rig import vertex_normals
+    from skincli.model import vertex_normals
 
     assert np.min(np.sum(vertex_normals(vertices, rig.mesh.faces) * rig.mesh.normals, axis=1)) > 0.99
     for name, axis, degrees in (("twist", [1, 0, 0], 180.0), ("bend", [0, 0, 1], 120.0)):

@@ -40,7 +40,8 @@ sys.path.insert(0, str(ROOT))
 from skincli import quat  # noqa: E402
 from skincli.formats.native import save_rig  # noqa: E402
 from skincli.pose import global_pose  # noqa: E402
-from skincli.rig import LINEAR, Clip, Mesh, Rig, Skeleton, Skin, vertex_normals  # noqa: E402
+from skincli.model import LINEAR, Clip, Mesh, Skeleton, Skin, vertex_normals  # noqa: E402
+from skincli.rig import Rig  # noqa: E402
 
 FPS = 24
 GRID_STEP = 0.0065  # marching-cubes voxel size: sets the triangle count (about 20k)

@@ -33,7 +33,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from skincli.formats.native import save_rig  # noqa: E402
-from skincli.rig import Clip, Mesh, Rig, Skeleton, Skin  # noqa: E402
+from skincli.model import Clip, Mesh, Skeleton, Skin  # noqa: E402
+from skincli.rig import Rig  # noqa: E402
 
 LENGTH, RADIUS = 1.0, 0.1
 RINGS, SEGMENTS = 41, 32

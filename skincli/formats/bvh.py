@@ -32,7 +32,8 @@ import numpy as np
 
 from .. import quat, validate
 from ..errors import Findings, SkincliError
-from ..rig import Clip, Rig, Skeleton
+from ..model import Clip, Skeleton
+from ..rig import Rig
 from .text import finite_floats, read_text
 
 MAX_JOINTS = 65536

@@ -44,8 +44,9 @@ import numpy as np
 
 from .. import quat, validate
 from ..errors import Findings, SkincliError
-from ..rig import (CUBICSPLINE, LINEAR, ROTATION, SCALE, STEP, TRANSLATION, Clip, Mesh,
-                   MeshGroup, Rig, Skeleton, Skin, vertex_normals)
+from ..model import (CUBICSPLINE, LINEAR, ROTATION, SCALE, STEP, TRANSLATION, Clip, Mesh,
+                     MeshGroup, Skeleton, Skin, vertex_normals)
+from ..rig import Rig
 from ..sample import key_interval
 from .text import read_bytes
 

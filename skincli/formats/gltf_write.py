@@ -20,7 +20,8 @@ import struct
 import numpy as np
 
 from ..errors import SkincliError
-from ..rig import CUBICSPLINE, LINEAR, ROTATION, SCALE, STEP, TRANSLATION, Clip, Rig
+from ..model import CUBICSPLINE, LINEAR, ROTATION, SCALE, STEP, TRANSLATION, Clip
+from ..rig import Rig
 from .text import atomic_write_bytes
 
 FLOAT, UNSIGNED_SHORT, UNSIGNED_INT = 5126, 5123, 5125

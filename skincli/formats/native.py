@@ -15,7 +15,8 @@ import numpy as np
 from .. import quat, validate
 from ..errors import Findings, SkincliError
 from ..pose import local_matrices
-from ..rig import INTERPOLATION_NAMES, Clip, Rig, Skeleton, Skin
+from ..model import INTERPOLATION_NAMES, Clip, Skeleton, Skin
+from ..rig import Rig
 from .obj import read_obj, write_obj
 from .text import Lines, atomic_write_text, format_numbers
 

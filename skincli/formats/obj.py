@@ -11,7 +11,7 @@ import numpy as np
 
 from .. import validate
 from ..errors import SkincliError
-from ..rig import Mesh, vertex_normals
+from ..model import Mesh, vertex_normals
 from .text import atomic_write_text, read_text
 
 MAX_ELEMENTS = 2**27
