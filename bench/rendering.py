@@ -29,7 +29,7 @@ TARGET_SHARE = 5.0  # sampling + skinning under 5% of frame time
 
 def plan_for(rig, frames: int, **settings):
     from skincli.render import RenderOptions, plan_render
-    from skincli.sample import output_times
+    from skincli.timeline import output_times
 
     times = output_times(rig.clip(0), None, None, 1.0, True)[:frames]
     return plan_render(rig, times, RenderOptions(size=SIZE, backend="osmesa", **settings))

@@ -46,7 +46,8 @@ def synthetic_skin(count: int, influences: int, dtype, rng):
 
 
 def configuration_rows(count, influences, dtype, runs, rng) -> list[Row]:
-    from skincli import kernels, skin
+    from skincli import kernels
+    from skincli.skinning import lbs as skin
 
     arrays = synthetic_skin(count, influences, dtype, rng)
     dtype_name = np.dtype(dtype).name

@@ -21,6 +21,7 @@ def main() -> int:
     return cli_main()
 
 
+# SIGINT first: a process seen to catch SIGTERM (which Python leaves alone) is past this.
 signal.signal(signal.SIGINT, _remember)
 signal.signal(signal.SIGTERM, _remember)
 

@@ -14,7 +14,7 @@ _MODE_NAMES = {code: name for name, code in INTERPOLATION_NAMES.items()}
 def joint_positions(rig: Rig) -> np.ndarray:
     """(J, 3) where each joint sits in the bind pose: from the skin's inverse bind
     matrices where a bone uses the joint, otherwise from the rest pose."""
-    positions = rig.bind_pose().translations.copy()
+    positions = rig.rest_pose().translations.copy()
     if rig.skin is not None:
         bind = np.linalg.inv(rig.skin.inverse_bind)
         positions[rig.skin.joints] = bind[:, :3, 3]

@@ -56,12 +56,6 @@ class Findings:
         self.items.append(Finding(code, "warning", message, str(file or self.file or "") or None,
                                   None if place is None else str(place)))
 
-    def error(self, code: str, message: str, place: str | None = None) -> SkincliError:
-        """Build the error to raise: ``raise findings.error(...)``."""
-        return SkincliError(message, self.file, place, code)
-
-    def extend(self, other: "Findings") -> None:
-        self.items.extend(other.items)
 
 
 def unknown_name(kind: str, name: str, known: list[str], file: str | None = None) -> SkincliError:
@@ -73,3 +67,19 @@ def unknown_name(kind: str, name: str, known: list[str], file: str | None = None
         shown = ", ".join(repr(k) for k in known[:8]) + (", ..." if len(known) > 8 else "")
         hint = f"known: {shown}" if known else f"there are no {kind}s"
     return SkincliError(f"no {kind} named {name!r}; {hint}", file, code=f"UNKNOWN_{kind.upper()}")
+
+
+def match_name(kind: str, name: str, known: list[str], file: str | None = None) -> int:
+    """The index of ``name`` among ``known``: an exact match, else the one name equal to
+    it ignoring case. Several such names, or none, are errors that list the candidates
+    or the close matches."""
+    if name in known:
+        return known.index(name)
+    folded = [i for i, candidate in enumerate(known) if candidate.casefold() == name.casefold()]
+    if len(folded) == 1:
+        return folded[0]
+    if folded:
+        shown = ", ".join(repr(known[i]) for i in folded)
+        raise SkincliError(f"{kind} name {name!r} is ambiguous ignoring case: {shown}", file,
+                           code=f"AMBIGUOUS_{kind.upper()}")
+    raise unknown_name(kind, name, known, file)

@@ -23,6 +23,7 @@ forces the numpy paths.
 
 from __future__ import annotations
 
+import math
 import os
 import threading
 
@@ -32,7 +33,10 @@ _VERTEX_DTYPES = (np.float32, np.float64)
 _INDEX_DTYPES = (np.uint8, np.uint16, np.int32)
 _WEIGHT_DTYPES = (np.float32, np.float64)
 
-_compiled = None  # {"lbs", "fk"} numba dispatchers once built; False without numba
+_compiled = None  # {"lbs", "fk", "libm"} numba dispatchers once built; False without numba
+# numba vectorizes math functions with Intel's SVML when that library is installed, and
+# SVML rounds differently from CPU to CPU; skincli wants the C library's bits (libm.py).
+os.environ.setdefault("NUMBA_DISABLE_INTEL_SVML", "1")
 
 # Of numba's fast-math flags only "contract": it lets a*b + c become one fused
 # multiply-add (one rounding instead of two, so never less accurate), which is what makes
@@ -133,6 +137,23 @@ def _fk_kernel(parents, translations, rotations, out_translations, out_rotations
             _write_matrix(out_matrices[n, j], x, y, z, w, tx, ty, tz)
 
 
+def _libm_kernel(code, values, out):
+    """out[i] = the C library's function ``code`` (see ``libm.FUNCTIONS``) of values[i],
+    with numpy's edge cases (NaN outside acos's domain, log2(0) = -inf)."""
+    for i in _prange(values.shape[0]):
+        x = values[i]
+        if code == 0:
+            out[i] = math.sin(x)
+        elif code == 1:
+            out[i] = math.cos(x)
+        elif code == 2:
+            out[i] = math.acos(x) if -1.0 <= x <= 1.0 else math.nan
+        elif code == 3:
+            out[i] = math.exp(x)
+        else:
+            out[i] = math.log2(x) if x > 0 else (-math.inf if x == 0 else math.nan)
+
+
 def _write_matrix(m, x, y, z, w, tx, ty, tz):
     """m (4, 4) = [R(q) t; 0 0 0 1], R as quat.to_matrix computes it."""
     xx, yy, zz = x * x, y * y, z * z
@@ -170,27 +191,8 @@ def _run(name, *arguments):
         return _compiled[name](*arguments)
 
 
-def set_thread_count(count: int) -> None:
-    """Threads the kernels may use (default: every core), e.g. 1 in each of N worker
-    processes that share the cores. Takes effect when numba is loaded."""
-    global _thread_count
-    _thread_count = max(1, int(count))
-    if _compiled:
-        _apply_thread_count()
-
-
-_thread_count = None
-
-
-def _apply_thread_count():
-    import numba
-
-    if _thread_count is not None:
-        numba.set_num_threads(min(_thread_count, numba.config.NUMBA_NUM_THREADS))
-
-
 def _kernels():
-    """The compiled kernels {"lbs": ..., "fk": ...}, or None without numba (or with
+    """The compiled kernels {"lbs", "fk", "libm"}, or None without numba (or with
     SKINCLI_NO_NUMBA set). Imports numba on the first call only; each kernel compiles
     (or loads from the disk cache) on its own first call."""
     global _compiled, _prange, _write_matrix
@@ -210,8 +212,9 @@ def _kernels():
             options = dict(parallel=True, cache=cached, nogil=True, error_model="numpy")
             _compiled = {"lbs": numba.njit(fastmath=_FASTMATH, **options)(_lbs_kernel),
                          # FK is cheap: plain IEEE arithmetic keeps it identical to numpy.
-                         "fk": numba.njit(fastmath=False, **options)(_fk_kernel)}
-            _apply_thread_count()
+                         "fk": numba.njit(fastmath=False, **options)(_fk_kernel),
+                         # The C library's functions, called element by element (libm.py).
+                         "libm": numba.njit(fastmath=False, **options)(_libm_kernel)}
     return _compiled or None
 
 
@@ -283,6 +286,17 @@ def forward_kinematics(parents, translations, rotations):
          out_t.reshape(frames, joints, 3), out_q.reshape(frames, joints, 4),
          out_m.reshape(frames, joints, 4, 4))
     return out_t, out_q, out_m
+
+
+def libm(code: int, values: np.ndarray) -> np.ndarray | None:
+    """The C library's function ``code`` (``libm.FUNCTIONS``) of every element of
+    ``values``, compiled and parallel; None when numba is unavailable."""
+    if _kernels() is None:
+        return None
+    flat = np.ascontiguousarray(values, dtype=np.float64).reshape(-1)
+    out = np.empty_like(flat)
+    _run("libm", np.int64(code), flat, out)
+    return out.reshape(np.shape(values))
 
 
 def index_dtype(bone_count: int) -> np.dtype:

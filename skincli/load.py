@@ -19,21 +19,42 @@ if TYPE_CHECKING:  # the rig model imports numpy; `import skincli` stays light
 READERS = {".glb": "gltf", ".gltf": "gltf", ".bvh": "bvh"}
 
 
+# Rigs that ship with skincli, named on the command line like files ("skincli render
+# mannequin"); a file or folder of the same name in the current folder wins.
+BUNDLED = ("cat", "mannequin", "twist")
+DEFAULT_RIG = "cat"
+
+
+def assets_folder() -> Path:
+    """Where the bundled rigs are: ``assets`` beside the package, or ``SKINCLI_ASSETS``."""
+    return Path(os.environ.get("SKINCLI_ASSETS", Path(__file__).resolve().parent.parent / "assets"))
+
+
 def default_rig_path() -> Path:
-    """The bundled cat (``assets/cat``); ``SKINCLI_ASSETS`` points elsewhere."""
-    root = Path(os.environ.get("SKINCLI_ASSETS", Path(__file__).resolve().parent.parent / "assets"))
-    return root / "cat"
+    """The bundled cat (``assets/cat``)."""
+    return assets_folder() / DEFAULT_RIG
+
+
+def rig_path(path) -> Path:
+    """The file or folder a RIG argument names: itself when it exists, else a bundled
+    rig of that name, and the bundled cat for None."""
+    if path is None:
+        return default_rig_path()
+    path = Path(path)
+    if not path.exists() and str(path) in BUNDLED and (assets_folder() / str(path)).exists():
+        return assets_folder() / str(path)
+    return path
 
 
 def load(path=None, **files) -> Rig:
-    """Load a rig. ``path`` is a rig folder, a .glb/.gltf or a .bvh file (None: the
-    bundled cat). Native parts can be named one by one with ``mesh=``, ``skeleton=``,
-    ``animations=[...]`` and ``weights=``."""
+    """Load a rig. ``path`` is a rig folder, a .glb/.gltf or a .bvh file, or the name of
+    a bundled rig (``BUNDLED``; None: the cat). Native parts can be named one by one
+    with ``mesh=``, ``skeleton=``, ``animations=[...]`` and ``weights=``."""
     from .formats import native
 
     if files and any(files.values()):
         return native.load_rig(path, **files)
-    path = Path(path) if path is not None else default_rig_path()
+    path = rig_path(path)
     if path.is_dir():
         return native.load_rig(path)
     if not path.exists():

@@ -14,7 +14,7 @@ from functools import cached_property
 
 import numpy as np
 
-from .errors import SkincliError, unknown_name
+from .errors import SkincliError, match_name
 
 # Per-channel interpolation codes in Clip.interpolation.
 LINEAR, STEP, CUBICSPLINE = 0, 1, 2
@@ -69,9 +69,7 @@ class Skeleton:
                 raise SkincliError(f"joint index {j} out of range 0..{self.joint_count - 1}",
                                    file, code="UNKNOWN_JOINT")
             return j
-        if joint in self.names:
-            return self.names.index(joint)
-        raise unknown_name("joint", joint, self.names, file)
+        return match_name("joint", str(joint), self.names, file)
 
 
 @dataclass(eq=False)
@@ -263,9 +261,11 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
 @dataclass(eq=False)
 class Pose:
     """Global joint transforms of one or more frames: matrices (..., J, 4, 4);
-    translations (..., J, 3) and rotations (..., J, 4) are their rigid parts."""
+    translations (..., J, 3) and rotations (..., J, 4) are their rigid parts;
+    morph_weights (..., M) the mesh's morph target weights, or None for the defaults."""
 
     matrices: np.ndarray
     translations: np.ndarray
     rotations: np.ndarray
     times: np.ndarray | None = None
+    morph_weights: np.ndarray | None = None

@@ -14,8 +14,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import quat
+from . import kernels, quat
 from .model import Pose, Skeleton, Skin
+from .products import matmul
 
 
 def local_matrices(translations, rotations, scales=None) -> np.ndarray:
@@ -49,7 +50,8 @@ def global_matrices(skeleton: Skeleton, local: np.ndarray) -> np.ndarray:
     """Forward kinematics on matrices: (..., J, 4, 4) local -> global, G_j = G_p @ L_j."""
     result = np.array(local, dtype=np.float64)
     for level in skeleton.depth_levels[1:]:
-        result[..., level, :, :] = result[..., skeleton.parents[level], :, :] @ result[..., level, :, :]
+        result[..., level, :, :] = matmul(result[..., skeleton.parents[level], :, :],
+                                          result[..., level, :, :])
     return result
 
 
@@ -57,8 +59,7 @@ def forward_kinematics(skeleton: Skeleton, translations, rotations, scales=None,
                        times=None) -> Pose:
     """Global pose of local transforms; see the module docstring."""
     if scales is None or np.allclose(scales, 1.0):
-        from . import kernels  # compiled FK for large batches; same bits as below
-
+        # The compiled FK for large batches gives the same bits as global_pose below.
         fast = kernels.forward_kinematics(skeleton.parents, translations, rotations)
         if fast is not None:
             global_t, global_q, matrices = fast
@@ -81,17 +82,6 @@ def _rotation_part(linear: np.ndarray) -> np.ndarray:
 
 
 def skinning_matrices(pose: Pose, skin: Skin) -> np.ndarray:
-    """(..., B, 4, 4) = G[joint of bone] @ inverse_bind[bone]: bind space -> posed space."""
-    return pose.matrices[..., skin.joints, :, :] @ skin.inverse_bind
-
-
-def skinning_transforms(global_t, global_q, inverse_bind_t, inverse_bind_q):
-    """The rigid form of ``T B^-1``: t = t_T + q_T ⊗ t_Binv, q = q_T ⊗ q_Binv."""
-    return (global_t + quat.rotate(global_q, inverse_bind_t),
-            quat.normalize(quat.multiply(global_q, inverse_bind_q)))
-
-
-def invert_rigid(translations, rotations):
-    """Inverse of rigid (t, q): (-q* ⊗ t, q*)."""
-    inverse_q = quat.conjugate(rotations)
-    return -quat.rotate(inverse_q, translations), inverse_q
+    """(..., B, 4, 4) = G[joint of bone] @ inverse_bind[bone]: bind space -> posed space,
+    summed in a fixed order (``products.matmul``) so every CPU gets the same bits."""
+    return matmul(pose.matrices[..., skin.joints, :, :], skin.inverse_bind)

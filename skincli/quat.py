@@ -1,12 +1,16 @@
 """Quaternion math on arrays of shape (..., 4) in (x, y, z, w) order.
 
 Every function broadcasts over leading axes, so one call handles all joints of all
-frames. See ``skincli.conventions`` for the component order.
+frames. See ``skincli.conventions`` for the component order. Sines, cosines and arc
+cosines come from the C library (``skincli.libm``), so every CPU gives the same bits.
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+from . import libm
+from .products import norm
 
 # Below this angle between two quaternions slerp's sin(theta) in the denominator loses
 # precision; lerp-then-normalize is exact to second order there.
@@ -48,15 +52,15 @@ def inverse(q: np.ndarray) -> np.ndarray:
 
 def normalize(q: np.ndarray) -> np.ndarray:
     q = np.asarray(q, dtype=float)
-    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+    return q / norm(q)[..., None]
 
 
 def renormalize(q: np.ndarray, tolerance: float = 1e-12) -> np.ndarray:
     """Normalize only quaternions whose norm is off 1 by more than ``tolerance``, so
     unit quaternions read from a file keep their exact bits."""
     q = np.asarray(q, dtype=float)
-    norm = np.linalg.norm(q, axis=-1, keepdims=True)
-    return np.where(np.abs(norm - 1.0) > tolerance, q / norm, q)
+    length = norm(q)[..., None]
+    return np.where(np.abs(length - 1.0) > tolerance, q / length, q)
 
 
 def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -127,7 +131,7 @@ def from_axis_angle(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     axis = np.asarray(axis, dtype=float)
     axis = axis / np.linalg.norm(axis, axis=-1, keepdims=True)
     half = 0.5 * np.asarray(angle, dtype=float)[..., None]
-    return np.concatenate([axis * np.sin(half), np.cos(half)], axis=-1)
+    return np.concatenate([axis * libm.sin(half), libm.cos(half)], axis=-1)
 
 
 def slerp(a: np.ndarray, b: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -142,23 +146,13 @@ def slerp(a: np.ndarray, b: np.ndarray, u: np.ndarray) -> np.ndarray:
     dot = np.sum(a * b, axis=-1, keepdims=True)
     b = np.where(dot < 0, -b, b)
     dot = np.abs(dot)
-    theta = np.arccos(np.clip(dot, -1.0, 1.0))
-    sin_theta = np.sin(theta)
+    theta = libm.acos(np.clip(dot, -1.0, 1.0))
+    sin_theta = libm.sin(theta)
     small = sin_theta < _SLERP_LINEAR_THRESHOLD
     safe_sin = np.where(small, 1.0, sin_theta)
-    wa = np.where(small, 1.0 - u, np.sin((1.0 - u) * theta) / safe_sin)
-    wb = np.where(small, u, np.sin(u * theta) / safe_sin)
+    wa = np.where(small, 1.0 - u, libm.sin((1.0 - u) * theta) / safe_sin)
+    wb = np.where(small, u, libm.sin(u * theta) / safe_sin)
     return normalize(wa * a + wb * b)
-
-
-def angle_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Rotation angle (radians, 0..pi) that takes a to b.
-
-    atan2 of the relative rotation's vector and scalar parts stays accurate for tiny
-    angles, where arccos of a dot product near 1 rounds to 0.
-    """
-    relative = multiply(conjugate(normalize(a)), normalize(b))
-    return 2.0 * np.arctan2(np.linalg.norm(relative[..., :3], axis=-1), np.abs(relative[..., 3]))
 
 
 def from_euler(angles: np.ndarray, order: str) -> np.ndarray:

@@ -469,7 +469,7 @@ def frame_geometry(rig, times: np.ndarray, options: RenderOptions, with_normals:
     """Chunks of posed geometry: (positions (C, V, 3) or None, normals (C, V, 3) or None,
     joint positions (C, J, 3)) for ``options.chunk`` times at a time. Bind mode poses
     the rest mesh and the bind skeleton for every time."""
-    from .skin import deform
+    from .skinning import deform
 
     mesh = uses_mesh(rig, options)
     for start in range(0, len(times), options.chunk):
@@ -497,7 +497,7 @@ def dominant_colors(rig, max_influences: int | None = None) -> np.ndarray:
     """(V, 3) each vertex in the palette colour of its strongest joint; joints whose
     regions touch get different colours."""
     from .colormap import categorical, distinct_labels, dominant_joints, touching_labels
-    from .skin import limit_influences
+    from .skinning import limit_influences
 
     skin = _require_skin(rig)
     indices, weights = limit_influences(skin.indices, skin.weights, max_influences)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import quat
+from . import libm, quat
 from .model import (CUBICSPLINE, INTERPOLATION_NAMES, LINEAR, ROTATION, SCALE, STEP, TRANSLATION,
                     Clip)
 
@@ -62,14 +62,14 @@ def _slerp_keys(a, b, u):
     dot = _dot4(a, b)
     flip = dot < 0
     dot = np.minimum(np.abs(dot), 1.0)
-    theta = np.arccos(dot)
+    theta = libm.acos(dot)  # the C library's, not numpy's SIMD one: see libm.py
     sin_theta = np.sqrt((1.0 - dot) * (1.0 + dot))
     small = sin_theta < quat._SLERP_LINEAR_THRESHOLD
     sin_theta = np.maximum(sin_theta, quat._SLERP_LINEAR_THRESHOLD)  # small ones: see below
     uu = u[:, None]
-    wa = np.sin((1.0 - uu) * theta)
+    wa = libm.sin((1.0 - uu) * theta)
     wa /= sin_theta
-    wb = np.sin(uu * theta)
+    wb = libm.sin(uu * theta)
     wb /= sin_theta
     if small.any():  # nearly equal keys (a joint at rest): lerp, exact to second order
         np.copyto(wa, np.broadcast_to(1.0 - uu, wa.shape), where=small)
@@ -154,54 +154,25 @@ def sample_clip(clip: Clip, times, interpolation: str | None = None, loop: bool 
     return translations, rotations, scales
 
 
-def frame_times(clip: Clip, frames: np.ndarray) -> np.ndarray:
-    """Times in seconds of (possibly fractional) frame numbers in the clip's key rate."""
-    return clip.start + np.asarray(frames, dtype=np.float64) / clip.fps
-
-
-def parse_frames(spec: str) -> tuple[list[float] | None, tuple[float, float] | None]:
-    """A --frames spec in key-frame units: "START:STOP" (a range, both ends included,
-    resampled at the output rate), "START:STOP:STEP" or "4,8,12" or "7" (exactly those
-    frames). Returns (explicit frames, None) or (None, (start, stop))."""
-    frames: list[float] = []
-    for part in spec.split(","):
-        part = part.strip()
-        pieces = part.split(":")
-        try:
-            numbers = [float(p) for p in pieces]
-        except ValueError:
-            raise ValueError(f"bad frame spec {part!r}: use START:STOP[:STEP], N or N,M,...") from None
-        if len(pieces) == 1:
-            frames.append(numbers[0])
-        elif len(pieces) == 2 and "," not in spec:
-            if numbers[1] < numbers[0]:
-                raise ValueError(f"bad frame range {part!r}: STOP is before START")
-            return None, (numbers[0], numbers[1])
-        elif len(pieces) == 3 and numbers[2] > 0 and numbers[1] >= numbers[0]:
-            count = int(np.floor((numbers[1] - numbers[0]) / numbers[2] + 1e-9)) + 1
-            frames.extend(numbers[0] + numbers[2] * np.arange(count))
-        else:
-            raise ValueError(f"bad frame spec {part!r}: use START:STOP[:STEP], N or N,M,...")
-    return frames, None
-
-
-def output_times(clip: Clip, frames: str | None = None, fps: float | None = None,
-                 speed: float = 1.0, loop: bool = False) -> np.ndarray:
-    """The clip times (seconds) of the frames to produce.
-
-    A range (the whole clip by default) is resampled at ``fps`` output frames per second
-    of playback (default: the clip's key rate), ``speed`` times faster. Looping a whole
-    clip leaves out its last key, which repeats the first, so the output loops cleanly.
-    """
-    if speed <= 0:
-        raise ValueError("--speed must be positive")
-    explicit, span = parse_frames(frames) if frames else (None, None)
-    if explicit is not None:
-        return frame_times(clip, np.array(explicit))
-    start, stop = span if span is not None else (0.0, (clip.frame_count - 1) if clip.frame_count else 0.0)
-    t0, t1 = frame_times(clip, np.array([start, stop]))
-    step = speed / (fps or clip.fps)
-    count = int(np.floor((t1 - t0) / step + 1e-9)) + 1
-    if loop and span is None and count > 1:
-        count -= 1 if np.isclose(t0 + (count - 1) * step, t1) else 0
-    return t0 + step * np.arange(max(count, 1))
+def sample_morph_weights(clip: Clip | None, times, defaults: np.ndarray,
+                         interpolation: str | None = None, loop: bool = False) -> np.ndarray:
+    """Morph target weights (..., M) at ``times`` (scalar or (T,)): the clip's weight
+    channels sampled like its other channels (linear, step or cubic per target; times
+    outside the keys hold the ends), or the mesh's ``defaults`` (M,) where the clip
+    animates none (or ``clip`` is None: the default pose)."""
+    defaults = np.asarray(defaults, dtype=np.float64)
+    if clip is None or clip.morph_weights is None:
+        return np.broadcast_to(defaults, np.shape(times) + defaults.shape).copy()
+    wrapped = wrap_times(np.atleast_1d(times), clip.start, clip.duration, loop)
+    index, u = key_interval(clip.times, wrapped)
+    last = clip.frame_count - 1
+    span = clip.times[np.minimum(index + 1, last)] - clip.times[index]
+    modes = clip.morph_interpolation
+    if interpolation is not None:
+        modes = np.full_like(modes, INTERPOLATION_NAMES[interpolation])
+    tangents = None
+    if clip.morph_tangents is not None:
+        tangents = tuple(t[..., None] for t in clip.morph_tangents)
+    weights = _sample_channel(clip.morph_weights[..., None], modes, index, u, span, tangents,
+                              False)[..., 0]
+    return weights[0] if np.ndim(times) == 0 else weights

@@ -5,6 +5,7 @@ import os
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
 
 os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
 # numba's compiled kernels stay in the user's cache between test runs (compiling them
@@ -16,6 +17,13 @@ ROOT = Path(__file__).resolve().parent.parent
 SHARED = ROOT.parent / "shared"
 ARM = ROOT / "tests" / "data" / "arm"
 CAT = ROOT / "assets" / "cat"
+
+
+# Property tests are about values, never speed: no deadline (a loaded CI machine misses
+# hypothesis's 200 ms), the same examples on every run and machine, no example database
+# written into the checkout.
+settings.register_profile("skincli", deadline=None, derandomize=True, database=None)
+settings.load_profile("skincli")
 
 
 def pytest_configure(config):

@@ -58,3 +58,15 @@ def processes_with_env(tag: str) -> list[int]:
             except OSError:
                 pass
     return found
+
+
+def angle_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Rotation angle (radians, 0..pi) that takes a to b.
+
+    atan2 of the relative rotation's vector and scalar parts stays accurate for tiny
+    angles, where arccos of a dot product near 1 rounds to 0.
+    """
+    from skincli import quat
+
+    relative = quat.multiply(quat.conjugate(quat.normalize(a)), quat.normalize(b))
+    return 2.0 * np.arctan2(np.linalg.norm(relative[..., :3], axis=-1), np.abs(relative[..., 3]))

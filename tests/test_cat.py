@@ -90,7 +90,7 @@ def test_cat_stands_on_the_ground_facing_z(cat, dense_weights, body_length):
     assert vertices[:, 1].min() == 0.0
     strongest = dense_weights.argmax(axis=1)
     names = cat.skeleton.names
-    bind = cat.bind_pose().translations
+    bind = cat.rest_pose().translations
     for leg in LIMBS[:4]:
         paw = strongest == names.index(f"{leg}_paw")
         assert vertices[paw, 1].min() < 1e-3, f"{leg} paw does not reach the ground"
@@ -132,7 +132,7 @@ def test_skeleton_has_the_named_chains(cat):
 
 
 def test_every_joint_lies_inside_the_mesh(cat):
-    bind = cat.bind_pose().translations
+    bind = cat.rest_pose().translations
     winding = winding_numbers(bind, cat.mesh.vertices, cat.mesh.faces)
     outside = [n for n, w in zip(cat.skeleton.names, winding) if abs(w - 1) > 1e-6]
     assert not outside
@@ -176,7 +176,7 @@ def test_each_vertex_follows_a_joint_near_it(cat, dense_weights, body_length):
     body. Skin that follows a leg or tail joint lies within 0.2 L of its bone, twice
     the thigh's radius. And no vertex on one side follows a joint of the other side."""
     skeleton = cat.skeleton
-    bind = cat.bind_pose().translations
+    bind = cat.rest_pose().translations
     strongest = dense_weights.argmax(axis=1)
     vertices = cat.mesh.vertices
     distance = np.linalg.norm(vertices - bind[strongest], axis=1)
@@ -232,7 +232,7 @@ def test_walk_is_a_diagonal_gait_on_the_ground(cat, walk, body_length):
     names = cat.skeleton.names
     pose = cat.sample(times, "walk")
     heights = {leg: pose.translations[:, names.index(f"{leg}_paw"), 1] for leg in LIMBS[:4]}
-    rest = cat.bind_pose().translations
+    rest = cat.rest_pose().translations
     lifted = {leg: h > rest[names.index(f"{leg}_paw"), 1] + 0.01 * body_length
               for leg, h in heights.items()}
     for leg, up in lifted.items():

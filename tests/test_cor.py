@@ -9,8 +9,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from skincli import cor
-from skincli.skin import linear_blend, normalize_weights
+from skincli.skinning import cor
+from skincli.skinning import linear_blend, normalize_weights
 from tests.conftest import ARM
 from tests.helpers import random_unit_quaternions, trs_matrix
 
@@ -193,14 +193,21 @@ def counted(monkeypatch):
     return calls
 
 
+def cached_centers(vertices, faces, indices, weights):
+    from skincli.model import Mesh
+    from skincli.skinning.deformer import centers_of_rotation
+
+    return centers_of_rotation(Mesh(vertices, faces), indices, weights)
+
+
 def cache_entries(folder):
     return sorted((folder / "cor").glob("*.npz"))
 
 
 def test_second_call_reads_the_cache(counted, user_cache):
     vertices, faces, indices, weights = bumpy_grid(np.random.default_rng(5))
-    first = cor.cached_centers(vertices, faces, indices, weights)
-    second = cor.cached_centers(vertices, faces, indices, weights)
+    first = cached_centers(vertices, faces, indices, weights)
+    second = cached_centers(vertices, faces, indices, weights)
     assert len(counted) == 1
     np.testing.assert_array_equal(first, second)
     assert len(cache_entries(user_cache)) == 1
@@ -216,18 +223,18 @@ def test_the_cache_folder_follows_xdg_when_not_set(tmp_path, counted, monkeypatc
     monkeypatch.setenv("HOME", str(tmp_path / "home"))
     assert cache.folder() == tmp_path / "home" / ".cache" / "skincli"
     vertices, faces, indices, weights = bumpy_grid(np.random.default_rng(9))
-    cor.cached_centers(vertices, faces, indices, weights)
+    cached_centers(vertices, faces, indices, weights)
     assert len(cache_entries(tmp_path / "home" / ".cache" / "skincli")) == 1
 
 
 def test_changed_weights_or_mesh_recompute(counted, user_cache):
     vertices, faces, indices, weights = bumpy_grid(np.random.default_rng(6))
-    first = cor.cached_centers(vertices, faces, indices, weights)
+    first = cached_centers(vertices, faces, indices, weights)
     changed = weights.copy()
     changed[0] = [0.5, 0.25, 0.25]
-    second = cor.cached_centers(vertices, faces, indices, changed)
+    second = cached_centers(vertices, faces, indices, changed)
     assert len(counted) == 2 and not np.array_equal(first[0], second[0])
-    cor.cached_centers(vertices * 2.0, faces, indices, weights)
+    cached_centers(vertices * 2.0, faces, indices, weights)
     assert len(counted) == 3
     assert len(cache_entries(user_cache)) == 3
 
@@ -240,8 +247,8 @@ def test_unwritable_cache_computes_and_says_so_once(tmp_path, counted, monkeypat
     monkeypatch.setenv("SKINCLI_CACHE_DIR", str(blocker / "cache"))
     monkeypatch.setattr(cache, "_warned", set())
     vertices, faces, indices, weights = bumpy_grid(np.random.default_rng(7))
-    first = cor.cached_centers(vertices, faces, indices, weights)
-    second = cor.cached_centers(vertices, faces, indices, weights)
+    first = cached_centers(vertices, faces, indices, weights)
+    second = cached_centers(vertices, faces, indices, weights)
     np.testing.assert_array_equal(first, second)
     assert len(counted) == 2
     notes = [line for line in capsys.readouterr().err.splitlines() if "cache" in line]
@@ -250,12 +257,12 @@ def test_unwritable_cache_computes_and_says_so_once(tmp_path, counted, monkeypat
 
 def test_damaged_cache_entry_is_recomputed(counted, user_cache):
     vertices, faces, indices, weights = bumpy_grid(np.random.default_rng(8))
-    expected = cor.cached_centers(vertices, faces, indices, weights)
+    expected = cached_centers(vertices, faces, indices, weights)
     (entry,) = cache_entries(user_cache)
     entry.write_bytes(b"not a numpy file")
-    np.testing.assert_array_equal(cor.cached_centers(vertices, faces, indices, weights), expected)
+    np.testing.assert_array_equal(cached_centers(vertices, faces, indices, weights), expected)
     assert len(counted) == 2
-    np.testing.assert_array_equal(cor.cached_centers(vertices, faces, indices, weights), expected)
+    np.testing.assert_array_equal(cached_centers(vertices, faces, indices, weights), expected)
     assert len(counted) == 2
 
 
@@ -272,7 +279,7 @@ def test_arm_deforms_end_to_end(tmp_path, user_cache):
     assert positions.shape == (5, rig.mesh.vertex_count, 3)
     assert len(cache_entries(user_cache)) == 1
     assert sorted(p.name for p in (tmp_path / "arm").iterdir()) == sorted(p.name for p in ARM.iterdir())
-    np.testing.assert_allclose(rig.deform(rig.bind_pose(), method="cor"), rig.mesh.vertices, atol=1e-9)
+    np.testing.assert_allclose(rig.deform(rig.rest_pose(), method="cor"), rig.mesh.vertices, atol=1e-9)
     np.testing.assert_allclose(np.linalg.norm(normals, axis=-1), 1.0, atol=1e-12)
     single = rig.skin.weights.max(axis=1) > 1 - 1e-12
     np.testing.assert_allclose(positions[:, single], rig.deform(pose)[:, single], atol=1e-9)

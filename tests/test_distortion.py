@@ -10,7 +10,7 @@ from skincli import colormap
 from skincli.cli import main
 from skincli.distortion import (AreaColors, area_ratio, ratio_colors, ratio_scale, scale_labels,
                                vertex_areas)
-from skincli.skin import deform
+from skincli.skinning import deform
 from tests.conftest import ROOT
 from tests.helpers import quat_to_matrix_reference, random_unit_quaternions
 

@@ -10,8 +10,8 @@ from hypothesis import strategies as st
 from scipy.linalg import polar
 from scipy.spatial.transform import Rotation
 
-from skincli.dqs import dual_quaternion_blend
-from skincli.skin import linear_blend, normalize_weights
+from skincli.skinning.dqs import dual_quaternion_blend
+from skincli.skinning import linear_blend, normalize_weights
 from tests.helpers import quat_to_matrix_reference, random_unit_quaternions, trs_matrix
 
 seeds = st.integers(0, 2**32 - 1)
@@ -211,7 +211,7 @@ def test_frames_are_vectorized():
 
 
 def test_polar_rotation_matches_scipy():
-    from skincli.dqs import bone_rotations
+    from skincli.skinning.dqs import bone_rotations
 
     rng = np.random.default_rng(5)
     scales = [np.diag(np.append(rng.uniform(0.3, 3, 3), 1)) for _ in range(6)]
@@ -231,7 +231,7 @@ def test_arm_deforms_end_to_end(arm_rig):
     pose = arm_rig.sample(np.linspace(0.0, 1.0, 5), animation="bend")
     positions, normals = arm_rig.deform(pose, method="dqs", normals=True)
     assert positions.shape == (5, arm_rig.mesh.vertex_count, 3)
-    np.testing.assert_allclose(arm_rig.deform(arm_rig.bind_pose(), method="dqs"), arm_rig.mesh.vertices,
+    np.testing.assert_allclose(arm_rig.deform(arm_rig.rest_pose(), method="dqs"), arm_rig.mesh.vertices,
                                atol=1e-9)
     np.testing.assert_allclose(np.linalg.norm(normals, axis=-1), 1.0, atol=1e-12)
     # A vertex bound to one bone moves rigidly whatever the method.

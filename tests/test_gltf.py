@@ -230,7 +230,7 @@ def test_asset_generator_rotation_animation(name, peak):
 def test_asset_generator_skin_without_inverse_bind_matrices_uses_identity():
     rig = read_gltf(GLTF / "AssetGenerator" / "Animation_Skin_03.gltf")
     assert rig.animations == []
-    np.testing.assert_allclose(rig.deform(rig.bind_pose()), plane_by_hand(-np.pi / 6, 0.0),
+    np.testing.assert_allclose(rig.deform(rig.rest_pose()), plane_by_hand(-np.pi / 6, 0.0),
                                atol=1e-6)
 
 
@@ -436,7 +436,7 @@ def test_node_matrix_is_decomposed(tmp_path):
     m = affine(rot_z(0.7) @ np.diag([1.5, 0.5, 2.0]), (1, 2, 3))
     b.node(name="m", matrix=list(m.T.ravel()))
     rig = read_gltf(b.glb(tmp_path / "matrix.glb"))
-    np.testing.assert_allclose(rig.bind_pose().matrices[0], m, atol=1e-9)
+    np.testing.assert_allclose(rig.rest_pose().matrices[0], m, atol=1e-9)
     assert rig.findings == []
 
 
@@ -456,7 +456,7 @@ def test_mesh_order_node_index_then_primitive_instanced_mesh_once_per_node(tmp_p
     # node 0 ("second", translated 1 + 5) comes before node 1 ("first", translated 1)
     expected = np.concatenate([tri, tri + 10]) + [0, 0, 6]
     expected = np.concatenate([expected, np.concatenate([tri, tri + 10]) + [0, 0, 1]])
-    np.testing.assert_allclose(rig.deform(rig.bind_pose()), expected, atol=1e-12)
+    np.testing.assert_allclose(rig.deform(rig.rest_pose()), expected, atol=1e-12)
     assert len(rig.mesh.groups) == 6 and rig.mesh.faces[:2].tolist() == [[0, 1, 2], [2, 1, 0]]
 
 
@@ -473,7 +473,7 @@ def test_two_skins_concatenate_their_bones(tmp_path):
     b.node(mesh=1, skin=1)
     rig = read_gltf(b.glb(tmp_path / "skins.glb"))
     assert rig.skin.bone_count == 2
-    np.testing.assert_allclose(rig.deform(rig.bind_pose()),
+    np.testing.assert_allclose(rig.deform(rig.rest_pose()),
                                np.concatenate([tri + [1, 0, 0], tri + [0, 1, 0]]), atol=1e-12)
 
 

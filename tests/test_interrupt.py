@@ -168,6 +168,16 @@ def test_an_interrupt_a_library_swallowed_is_raised_at_the_next_step():
     assert progress.done == 1
 
 
+def catches_sigterm(pid: int) -> bool:
+    """Whether the process has a handler for SIGTERM (its SigCgt mask in /proc)."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return False
+    caught = next(line.split()[1] for line in status.splitlines() if line.startswith("SigCgt:"))
+    return bool(int(caught, 16) >> (signal.SIGTERM - 1) & 1)
+
+
 @needs_render
 @pytest.mark.slow
 @pytest.mark.parametrize("delay", [0.1, 0.3, 0.6, 1.0, 2.0])
@@ -184,6 +194,14 @@ def test_ctrl_c_at_any_moment_of_a_parallel_render_prints_one_line(tmp_path, del
     process = subprocess.Popen(command, cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
                                stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
+        # Python's own start-up (before any skincli code runs) answers Ctrl-C with its
+        # traceback, as every Python program does; on a loaded machine it can take longer
+        # than the shortest delay. The delays count from skincli's first line, which
+        # catches SIGTERM (Python's start-up does not).
+        deadline = time.monotonic() + 60
+        while not catches_sigterm(process.pid) and process.poll() is None:
+            assert time.monotonic() < deadline, "skincli never started"
+            time.sleep(0.005)
         time.sleep(delay)  # the moment of the interrupt is what this test varies
         if process.poll() is None:
             os.killpg(process.pid, signal.SIGINT)

@@ -15,7 +15,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from skincli import kernels, pose, quat, sample, skin
+from skincli import kernels, pose, quat, sample
+from skincli.skinning import lbs
 from skincli.model import Skeleton
 from tests.conftest import ROOT
 from tests.helpers import random_parents, random_unit_quaternions, trs_matrix
@@ -55,7 +56,7 @@ def random_rig(rng, vertex_count, influences, bone_count, frames=()):
 def numpy_path(monkeypatch, *arrays):
     monkeypatch.setenv("SKINCLI_NO_NUMBA", "1")
     try:
-        return skin.linear_blend(*arrays)
+        return lbs.linear_blend(*arrays)
     finally:
         monkeypatch.delenv("SKINCLI_NO_NUMBA")
 
@@ -145,8 +146,8 @@ def test_out_of_range_index_raises_instead_of_reading_past_the_bones(monkeypatch
     rig[3][17, 1] = 0.0
     with pytest.raises(IndexError):
         kernels.linear_blend(*rig)
-    with pytest.raises(IndexError):  # skin.linear_blend leaves it to numpy, which refuses too
-        skin.linear_blend(*rig)
+    with pytest.raises(IndexError):  # lbs.linear_blend leaves it to numpy, which refuses too
+        lbs.linear_blend(*rig)
     rig[2] = rig[2].astype(np.int64) + 2**32  # would wrap to a valid int32 if cast blindly
     with pytest.raises(IndexError):
         kernels.linear_blend(*rig)
@@ -156,7 +157,7 @@ def test_negative_indices_keep_numpy_meaning_through_skin_linear_blend(monkeypat
     rng = np.random.default_rng(11)
     rig = list(random_rig(rng, 5000, 2, 4))
     rig[2][:, 1] -= 4  # -4..-1: numpy counts from the end, so the same bones
-    positions, normals = skin.linear_blend(*rig)
+    positions, normals = lbs.linear_blend(*rig)
     expected = reference_lbs(rig[0], rig[1], rig[2] % 4, rig[3], rig[4])
     np.testing.assert_allclose(positions, expected[0], atol=1e-9)
     np.testing.assert_allclose(normals, expected[1], atol=1e-9)
@@ -193,11 +194,11 @@ def test_skin_linear_blend_uses_the_kernel_unless_disabled(monkeypatch):
     calls = []
     real = kernels.linear_blend
     monkeypatch.setattr(kernels, "linear_blend", lambda *a: calls.append(1) or real(*a))
-    fast = skin.linear_blend(*rig)
+    fast = lbs.linear_blend(*rig)
     assert calls == [1]
     monkeypatch.setenv("SKINCLI_NO_NUMBA", "1")
     assert not kernels.available()
-    plain = skin.linear_blend(*rig)
+    plain = lbs.linear_blend(*rig)
     assert calls == [1]
     assert fast[0].dtype == plain[0].dtype == np.float64
     np.testing.assert_allclose(fast[0], plain[0], rtol=1e-12, atol=1e-12)
@@ -212,7 +213,7 @@ def run_python(code):
 
 
 def test_numba_is_imported_only_when_skinning_first_runs():
-    code = ("import sys, numpy as np; import skincli, skincli.skin, skincli.kernels, skincli.cli\n"
+    code = ("import sys, numpy as np; import skincli, skincli.skinning, skincli.kernels, skincli.cli\n"
             "print('numba' in sys.modules)\n"
             "skincli.kernels.linear_blend(np.zeros((1, 3)), None, np.zeros((1, 1), np.int32),\n"
             "                             np.ones((1, 1)), np.eye(4)[None])\n"
@@ -224,9 +225,9 @@ def test_numba_is_imported_only_when_skinning_first_runs():
 
 def test_without_numba_the_numpy_path_runs():
     code = ("import sys; sys.modules['numba'] = None\n"  # makes `import numba` fail
-            "import numpy as np; from skincli import kernels, skin\n"
+            "import numpy as np; from skincli import kernels\nfrom skincli.skinning import lbs\n"
             "print(kernels.available())\n"
-            "p, n = skin.linear_blend(np.ones((5000, 3)), None, np.zeros((5000, 1), np.int32),\n"
+            "p, n = lbs.linear_blend(np.ones((5000, 3)), None, np.zeros((5000, 1), np.int32),\n"
             "                         np.ones((5000, 1)), 2 * np.eye(4)[None])\n"
             "print(p[0, 0], p[0, 1])")
     result = run_python(code)

@@ -56,17 +56,6 @@ def test_fk_with_non_uniform_scale_equals_matrix_composition(seed, joints):
 
 
 @given(seeds)
-def test_skinning_transform_equals_matrix_product(seed):
-    rng = np.random.default_rng(seed)
-    tt, tb = rng.normal(size=(2, 7, 3))
-    qt, qb = random_unit_quaternions(rng, (2, 7))
-    t, q = pose.skinning_transforms(tt, qt, tb, qb)
-    for i in range(7):
-        np.testing.assert_allclose(trs_matrix(t[i], q[i]),
-                                   trs_matrix(tt[i], qt[i]) @ trs_matrix(tb[i], qb[i]), atol=1e-10)
-
-
-@given(seeds)
 def test_skinning_matrices_pick_each_bones_joint(seed):
     rng = np.random.default_rng(seed)
     skeleton = random_skeleton(rng, 6)
@@ -77,15 +66,6 @@ def test_skinning_matrices_pick_each_bones_joint(seed):
     result = pose.skinning_matrices(posed, skin)
     for b, j in enumerate(bones):
         np.testing.assert_allclose(result[b], posed.matrices[j] @ inverse_bind[b], atol=1e-12)
-
-
-def test_invert_rigid_round_trips():
-    rng = np.random.default_rng(1)
-    t, q = rng.normal(size=(4, 3)), random_unit_quaternions(rng, (4,))
-    it, iq = pose.invert_rigid(t, q)
-    for i in range(4):
-        np.testing.assert_allclose(trs_matrix(it[i], iq[i]) @ trs_matrix(t[i], q[i]), np.eye(4),
-                                   atol=1e-12)
 
 
 def test_depth_levels_cover_every_joint_once():

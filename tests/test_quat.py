@@ -4,7 +4,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from skincli import quat
-from tests.helpers import quat_to_matrix_reference, random_unit_quaternions
+from tests.helpers import angle_between, quat_to_matrix_reference, random_unit_quaternions
 
 seeds = st.integers(0, 2**32 - 1)
 
@@ -53,8 +53,8 @@ def test_slerp_endpoints_unit_norm_constant_speed(seed):
     np.testing.assert_allclose(np.linalg.norm(path, axis=-1), 1.0, atol=1e-12)
     np.testing.assert_allclose(quat.to_matrix(path[0]), quat.to_matrix(a), atol=1e-9)
     np.testing.assert_allclose(quat.to_matrix(path[-1]), quat.to_matrix(b), atol=1e-9)
-    steps = quat.angle_between(path[:-1], path[1:])
-    total = quat.angle_between(a, b)
+    steps = angle_between(path[:-1], path[1:])
+    total = angle_between(a, b)
     np.testing.assert_allclose(steps, total / 10, atol=1e-7)
 
 
@@ -63,7 +63,7 @@ def test_slerp_takes_the_short_way():
     # The same rotation as +30 degrees, written in the far hemisphere.
     b = -quat.from_axis_angle(np.array([0, 0, 1.0]), np.array(np.radians(30)))
     mid = quat.slerp(a, b, 0.5)
-    assert np.degrees(quat.angle_between(a, mid)) == pytest.approx(15, abs=1e-9)
+    assert np.degrees(angle_between(a, mid)) == pytest.approx(15, abs=1e-9)
 
 
 def test_slerp_small_angle_is_stable():
@@ -71,7 +71,7 @@ def test_slerp_small_angle_is_stable():
     b = quat.from_axis_angle(np.array([0, 1.0, 0]), np.array(1e-9))
     mid = quat.slerp(a, b, 0.5)
     assert np.all(np.isfinite(mid))
-    assert quat.angle_between(a, mid) == pytest.approx(0.5e-9, abs=1e-12)
+    assert angle_between(a, mid) == pytest.approx(0.5e-9, abs=1e-12)
 
 
 def test_euler_orders_compose_intrinsically():

@@ -5,7 +5,8 @@ import pytest
 
 from skincli import quat
 from skincli.model import CUBICSPLINE, STEP, Clip
-from skincli.sample import output_times, parse_frames, sample_clip
+from skincli.sample import sample_clip
+from skincli.timeline import output_times, parse_frames
 from tests.helpers import random_unit_quaternions
 
 

@@ -4,7 +4,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from skincli.skin import limit_influences, linear_blend, normalize_weights
+from skincli.skinning import limit_influences, linear_blend, normalize_weights
 from tests.helpers import random_unit_quaternions, trs_matrix
 
 seeds = st.integers(0, 2**32 - 1)
@@ -43,7 +43,7 @@ def test_rigid_bone_rotates_normals():
 
 
 def test_bind_pose_reproduces_rest_mesh(arm_rig):
-    positions, normals = arm_rig.deform(arm_rig.bind_pose(), normals=True)
+    positions, normals = arm_rig.deform(arm_rig.rest_pose(), normals=True)
     np.testing.assert_allclose(positions, arm_rig.mesh.vertices, atol=1e-6)
     np.testing.assert_allclose(normals, arm_rig.mesh.normals, atol=1e-6)
 

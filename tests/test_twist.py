@@ -9,8 +9,9 @@ import pytest
 
 import skincli
 from skincli import quat
-from skincli.skin import deform
+from skincli.skinning import deform
 from tests.conftest import ROOT
+from tests.helpers import angle_between
 
 TWIST = ROOT / "assets" / "twist"
 RADIUS = 0.1
@@ -40,7 +41,7 @@ def test_shape_joints_weights_and_clips(rig):
     vertices = rig.mesh.vertices
     assert np.ptp(vertices[:, 0]) == 1.0
     np.testing.assert_allclose(np.abs(np.linalg.norm(vertices[:, 1:], axis=1)).max(), RADIUS)
-    np.testing.assert_allclose(rig.bind_pose().translations, [[0, 0, 0], [0.5, 0, 0], [1, 0, 0]], atol=1e-12)
+    np.testing.assert_allclose(rig.rest_pose().translations, [[0, 0, 0], [0.5, 0, 0], [1, 0, 0]], atol=1e-12)
     middle = rig.skin.joint_weights(1)
     np.testing.assert_allclose(middle[vertices[:, 0] <= 0.3], 0.0, atol=1e-8)
     np.testing.assert_allclose(middle[vertices[:, 0] >= 0.7], 1.0, atol=1e-8)
@@ -52,7 +53,7 @@ def test_shape_joints_weights_and_clips(rig):
     for name, axis, degrees in (("twist", [1, 0, 0], 180.0), ("bend", [0, 0, 1], 120.0)):
         clip = rig.clip(name)
         assert clip.frame_count == 25 and clip.fps == 24
-        angles = np.degrees(quat.angle_between(clip.rotations[:, 1], quat.identity()))
+        angles = np.degrees(angle_between(clip.rotations[:, 1], quat.identity()))
         np.testing.assert_allclose(angles, np.linspace(0.0, degrees, 25), atol=1e-9)
         turning = clip.rotations[1:, 1, :3]
         np.testing.assert_allclose(turning / np.linalg.norm(turning, axis=1, keepdims=True),

@@ -717,7 +717,8 @@ def build_cat() -> Rig:
     inverse_bind[:, :3, 3] = -bind
     skin = Skin(indices, weights, np.arange(J, dtype=np.int32), inverse_bind)
     clips = [walk_clip(skel, bind), idle_clip(skel, bind)]
-    return Rig(skel, clips, mesh, skin, name="cat")
+    # Written as built (keys rounded to 9 digits); readers renormalize them on load.
+    return Rig(skel, clips, mesh, skin, name="cat", checked=True)
 
 
 def main(argv=None) -> int:

@@ -113,7 +113,7 @@ def build() -> Rig:
     indices = np.tile(np.array([0, 1], np.int32), (len(x), 1))
     skin = Skin(indices, weights, np.arange(3, dtype=np.int32), inverse_bind)
     clips = [turning_clip("twist", 0, TWIST_DEGREES, rest), turning_clip("bend", 2, BEND_DEGREES, rest)]
-    return Rig(rest, clips, mesh, skin, "twist")
+    return Rig(rest, clips, mesh, skin, "twist", checked=True)  # written as built
 
 
 def main(argv=None) -> int:

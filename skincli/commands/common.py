@@ -81,7 +81,7 @@ def report_findings(ctx: click.Context, findings) -> None:
 
 def requested_times(rig, animation, frames, fps, speed, loop):
     """(clip, times in seconds) for the clip options; bad specs are usage errors."""
-    from ..sample import output_times
+    from ..timeline import output_times
 
     clip = rig.clip(animation)
     try:

@@ -23,7 +23,7 @@ LABELS = {"lbs": ("LBS (linear blend)", "LBS"), "dqs": ("DQS (dual quaternion)",
 
 
 def _parse_methods(ctx, param, value):
-    from ..skin import METHODS
+    from ..skinning import METHODS
 
     methods = [part.strip().lower() for part in value.split(",") if part.strip()]
     unknown = [m for m in methods if m not in METHODS]

@@ -90,7 +90,7 @@ def weight_view(rig, bone, dominant: bool, max_influences, options):
     from ..colormap import colorbar, influence_counts, legend, sequential
     from ..errors import SkincliError
     from ..render import dominant_colors
-    from ..skin import limit_influences
+    from ..skinning import limit_influences
 
     if rig.mesh is None or rig.skin is None:
         raise SkincliError("has no skinned mesh to show weights on", rig.source, code="NO_MESH")

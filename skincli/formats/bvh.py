@@ -89,7 +89,7 @@ def read_bvh(path) -> Rig:
     reader = _Reader(path)
     findings = Findings(str(path))
     with validate.keep_warnings(findings):
-        return validate.check_rig(_read(path, reader, findings), findings)
+        return _read(path, reader, findings)
 
 
 def _read(path: Path, reader: "_Reader", findings: Findings) -> Rig:

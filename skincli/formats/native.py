@@ -266,9 +266,8 @@ def load_rig(folder=None, *, mesh=None, skeleton=None, animations=(), weights=No
                                    weights_path, code="SKIN_VERTEX_COUNT_MISMATCH")
             rig_skin = Skin(indices, w, np.arange(skel.joint_count, dtype=np.int32), inverse_bind)
         name = Path(folder).name if folder is not None else Path(skeleton_path).stem
-        rig = Rig(skel, clips, rig_mesh, rig_skin, name, str(folder or skeleton_path),
-                  findings.items)
-        return validate.check_rig(rig, findings)
+        return Rig(skel, clips, rig_mesh, rig_skin, name, str(folder or skeleton_path),
+                   findings.items, checked=True)
 
 
 def save_rig(rig: Rig, folder, name: str | None = None) -> None:
@@ -291,4 +290,4 @@ def save_rig(rig: Rig, folder, name: str | None = None) -> None:
 
 
 def _rest_inverse_bind(rig: Rig) -> np.ndarray:
-    return np.linalg.inv(rig.bind_pose().matrices)
+    return np.linalg.inv(rig.rest_pose().matrices)

@@ -25,7 +25,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import quat
+from .. import quat
+from ..products import apply_linear, dot, norm
 
 # A linear part whose columns are orthonormal to this precision is taken as its own
 # rotation; anything else goes through the polar decomposition.
@@ -52,7 +53,7 @@ def hemisphere_signs(indices: np.ndarray, weights: np.ndarray, bone_quaternions:
     pivot = bone_quaternions[..., strongest, :]  # (..., V, 4)
     signs = np.empty(pivot.shape[:-1] + (indices.shape[1],))
     for k in range(indices.shape[1]):  # one (..., V, 4) gather at a time, not (..., V, K, 4)
-        dots = np.sum(bone_quaternions[..., indices[:, k], :] * pivot, axis=-1)
+        dots = dot(bone_quaternions[..., indices[:, k], :], pivot)
         signs[..., k] = np.where(dots < 0, -1.0, 1.0)
     return signs
 
@@ -76,7 +77,8 @@ def _pure(vectors: np.ndarray) -> np.ndarray:
 def dual_quaternion_blend(vertices, normals, indices, weights, bone_matrices):
     """Dual quaternion skinning of vertices (V, 3) and normals (V, 3) or None with
     bone_matrices (..., B, 4, 4) (bind space -> posed space); indices, weights (V, K).
-    Returns positions (..., V, 3) and normals (..., V, 3) or None."""
+    Returns positions (..., V, 3) and normals (..., V, 3) or None. vertices and normals
+    may also be (..., V, 3), one set per frame (morphed meshes)."""
     bone_matrices = np.asarray(bone_matrices, dtype=np.float64)
     vertices = np.asarray(vertices, dtype=np.float64)
     rotations, rigid = bone_rotations(bone_matrices)
@@ -91,11 +93,11 @@ def dual_quaternion_blend(vertices, normals, indices, weights, bone_matrices):
         bone = indices[:, k]
         translation = t[..., bone, :]
         if remainder is not None:
-            translation = translation + np.einsum("...vij,vj->...vi", remainder[..., bone, :, :], vertices)
+            translation = translation + apply_linear(remainder[..., bone, :, :], vertices)
         w = signed[..., k, None]
         real += w * q[..., bone, :]
         dual += w * 0.5 * quat.multiply(_pure(translation), q[..., bone, :])
-    length = np.linalg.norm(real, axis=-1, keepdims=True)
+    length = norm(real)[..., None]
     c0, c_eps = real / length, dual / length
     positions = quat.rotate(c0, vertices) + 2.0 * quat.multiply(c_eps, quat.conjugate(c0))[..., :3]
     skinned_normals = None if normals is None else quat.rotate(c0, np.asarray(normals, dtype=np.float64))

@@ -21,8 +21,8 @@ unless both vertices weight the same two bones, so the sum runs per bone pair ov
 the vertices and triangles that have both, and vertices with equal weights share one
 center (it depends on the weights alone).
 
-Centers are cached on disk (``cached_centers``) in skincli's cache folder
-(``skincli.cache``), keyed by a hash of the rest mesh and the weights.
+Centers depend on the mesh and the weights alone: ``skinning.Deformer`` computes them
+once and keeps them in skincli's cache folder under ``cache_key``.
 """
 
 from __future__ import annotations
@@ -31,10 +31,10 @@ import hashlib
 
 import numpy as np
 
-from . import cache, quat
+from .. import quat
+from ..products import apply_linear
 from .dqs import blended_rotations, bone_rotations
-from .model import Mesh, Skin
-from .skin import blend_matrices
+from .lbs import blend_matrices
 
 SIGMA = 0.1
 EPSILON = 0.1
@@ -47,23 +47,14 @@ _BLOCK = 1 << 21
 # ---------------------------------------------------------------- run time
 
 
-def center_of_rotation_blend(mesh: Mesh, skin: Skin, indices, weights, bone_matrices,
-                             with_normals: bool = True):
-    """Skin ``mesh`` with optimized centers of rotation. indices, weights (V, K) (after
-    any influence limit; ``skin`` itself is not needed beyond them); bone_matrices
-    (..., B, 4, 4). Returns positions (..., V, 3) and normals (..., V, 3) or None."""
-    centers = cached_centers(mesh.vertices, mesh.faces, indices, weights)
-    return center_of_rotation_skin(mesh.vertices, mesh.normals if with_normals else None,
-                                   centers, indices, weights, bone_matrices)
-
-
 def center_of_rotation_skin(vertices, normals, centers, indices, weights, bone_matrices):
     """p' = R_v (p - c) + LBS(c) for vertices (V, 3) with centers (V, 3); normals (V, 3)
-    or None turn by R_v. bone_matrices (..., B, 4, 4) -> positions (..., V, 3), normals."""
+    or None turn by R_v. bone_matrices (..., B, 4, 4) -> positions (..., V, 3), normals.
+    vertices and normals may also be (..., V, 3), one set per frame (morphed meshes)."""
     rotations, _ = bone_rotations(bone_matrices)
     rotation = blended_rotations(indices, weights, quat.from_matrix(rotations))
     blended = blend_matrices(indices, weights, np.asarray(bone_matrices, dtype=np.float64))
-    moved_centers = np.einsum("...vij,vj->...vi", blended[..., :3], centers) + blended[..., 3]
+    moved_centers = apply_linear(blended[..., :3], centers) + blended[..., 3]
     positions = quat.rotate(rotation, np.asarray(vertices) - centers) + moved_centers
     skinned_normals = None if normals is None else quat.rotate(rotation, np.asarray(normals, float))
     return positions, skinned_normals
@@ -186,18 +177,3 @@ def cache_key(vertices, faces, indices, weights, sigma: float = SIGMA, epsilon: 
         digest.update(repr(array.shape).encode())
         digest.update(array.tobytes())
     return digest.hexdigest()
-
-
-def cached_centers(vertices, faces, indices, weights) -> np.ndarray:
-    """``optimized_centers``, from skincli's cache (``skincli.cache``) when it holds them
-    for exactly this mesh and these weights, else computed and stored there."""
-    key = cache_key(vertices, faces, indices, weights)
-    entry = cache.load_arrays("cor", key)
-    if entry is not None:
-        centers = entry.get("centers")
-        if (centers is not None and centers.shape == (len(vertices), 3)
-                and np.all(np.isfinite(centers))):
-            return centers
-    centers = optimized_centers(vertices, faces, indices, weights)
-    cache.store_arrays("cor", key, centers=centers)
-    return centers

@@ -1,21 +1,21 @@
-"""Skinning: bind-pose vertices and a pose -> deformed vertices.
+"""Linear blend skinning: p' = Σ_k w_k M_{i_k} p, with M = T B^-1 each bone's skinning
+matrix (``pose.skinning_matrices``), and the influence limit every method shares.
 
-Linear blend skinning, p' = Σ_k w_k M_{i_k} p with M = T B^-1 (``pose.skinning_matrices``),
-in plain numpy: the per-vertex matrix is accumulated one influence at a time, so no
-(V, K, 3, 4) temporary is built. Normals use the same blended matrix and are
-renormalized, as three.js and Blender do for LBS. Other methods (``dqs``, ``cor``) live in
-their own modules and share everything up to the kernel.
+The per-vertex matrix is accumulated one influence at a time, so no (V, K, 3, 4)
+temporary is built. Normals use the same blended matrix and are renormalized, as
+three.js and Blender do for LBS. The compiled kernel (``skincli.kernels``) runs when
+numba is installed and the work is large enough; the numpy path gives the same result
+to rounding, and its sums are spelled out (``skincli.products``) so that it gives the
+same bits on every CPU.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .errors import SkincliError
-from .pose import skinning_matrices
-from .model import Mesh, Pose, Skin
-
-METHODS = ("lbs", "dqs", "cor")
+from .. import kernels
+from ..errors import SkincliError
+from ..products import apply_linear, norm
 
 
 def limit_influences(indices: np.ndarray, weights: np.ndarray, max_influences: int | None):
@@ -58,11 +58,8 @@ def blend_matrices(indices: np.ndarray, weights: np.ndarray, bone_matrices: np.n
 def linear_blend(vertices, normals, indices, weights, bone_matrices):
     """Linear blend skinning of vertices (V, 3) and normals (V, 3) or None with
     bone_matrices (..., B, 4, 4). Returns positions (..., V, 3), normals or None.
-    Runs the compiled kernel (``skincli.kernels``, float64) when numba is installed
-    and the work is large enough to repay importing it, else ``linear_blend_numpy``;
-    both give the same result to rounding."""
-    from . import kernels  # light: numba itself is imported on the first kernel call
-
+    Runs the compiled kernel (float64) when numba is installed and the work is large
+    enough to repay importing it, else ``linear_blend_numpy``."""
     if kernels.worthwhile(vertices, bone_matrices) and kernels.available() and \
             kernels.accepts(vertices, normals, indices, weights, bone_matrices):
         try:
@@ -74,34 +71,14 @@ def linear_blend(vertices, normals, indices, weights, bone_matrices):
 
 
 def linear_blend_numpy(vertices, normals, indices, weights, bone_matrices):
-    """``linear_blend`` in plain numpy (the path without numba, SKINCLI_NO_NUMBA=1)."""
+    """``linear_blend`` in plain numpy (the path without numba, SKINCLI_NO_NUMBA=1).
+    vertices and normals may also be (..., V, 3), one set per frame (morphed meshes)."""
     blended = blend_matrices(indices, weights, bone_matrices)
     linear = blended[..., :3]
-    positions = np.einsum("...vij,vj->...vi", linear, vertices) + blended[..., 3]
+    positions = apply_linear(linear, np.asarray(vertices, dtype=np.float64)) + blended[..., 3]
     skinned_normals = None
     if normals is not None:
-        skinned_normals = np.einsum("...vij,vj->...vi", linear, normals)
-        length = np.linalg.norm(skinned_normals, axis=-1, keepdims=True)
+        skinned_normals = apply_linear(linear, np.asarray(normals, dtype=np.float64))
+        length = norm(skinned_normals)[..., None]
         skinned_normals /= np.where(length > 0, length, 1.0)
     return positions, skinned_normals
-
-
-def deform(mesh: Mesh, skin: Skin, pose: Pose, method: str = "lbs",
-           max_influences: int | None = None, with_normals: bool = True):
-    """Skin ``mesh`` with ``skin`` in ``pose`` by ``method`` (lbs, dqs or cor)."""
-    indices, weights = limit_influences(skin.indices, skin.weights, max_influences)
-    normals = mesh.normals if with_normals else None
-    if method == "lbs":
-        return linear_blend(mesh.vertices, normals, indices, weights,
-                            skinning_matrices(pose, skin))
-    if method == "dqs":
-        from .dqs import dual_quaternion_blend
-
-        return dual_quaternion_blend(mesh.vertices, normals, indices, weights,
-                                     skinning_matrices(pose, skin))
-    if method == "cor":
-        from .cor import center_of_rotation_blend
-
-        return center_of_rotation_blend(mesh, skin, indices, weights,
-                                        skinning_matrices(pose, skin), with_normals)
-    raise SkincliError(f"unknown skinning method {method!r}; choose from {', '.join(METHODS)}")
