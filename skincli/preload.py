@@ -18,6 +18,7 @@ def _load() -> None:
         from skincli.render import import_pyrender
 
         import_pyrender(os.environ.get("PYOPENGL_PLATFORM", "auto"))
+        importlib.import_module("skincli.render.pyrender_ext")  # only once pyrender is bound
     except Exception:
         pass
 

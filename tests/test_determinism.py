@@ -25,7 +25,7 @@ import hashlib, sys
 import numpy as np
 sys.path.insert(0, {tests!r})
 from test_fxaa import half_plane
-from skincli.fxaa import fxaa
+from skincli.render.fxaa import fxaa
 digest = hashlib.sha256()
 rng = np.random.default_rng(3)
 for slope in (0.08, 0.3, -0.2, 3.5, -6.0, 1.0):

@@ -4,7 +4,7 @@ edge at a slant, drawn aliased (each pixel takes the colour at its centre)."""
 import numpy as np
 import pytest
 
-from skincli.fxaa import bilinear, edge_pixels, fxaa, luma
+from skincli.render.fxaa import bilinear, edge_pixels, fxaa, luma
 
 DARK, LIGHT = np.array([40, 50, 60]), np.array([230, 225, 220])
 

@@ -6,12 +6,13 @@ import numpy as np
 import pytest
 
 import skincli
-from skincli import camera, colormap
+from skincli import colormap
 from skincli import render as render_module
 from skincli.cli import main
 from skincli.errors import SkincliError
-from skincli.fxaa import edge_pixels, fxaa, luma
-from skincli.render import RenderOptions, plan_render, render_frames
+from skincli.render import RenderOptions, camera, plan_render, render_frames, renderer_for
+from skincli.render import backend as render_backend
+from skincli.render.fxaa import edge_pixels, fxaa, luma
 from tests.conftest import ARM, CAT
 
 SIZE = (160, 120)
@@ -47,7 +48,7 @@ def interior(mask, depth=2):
 
 def project(points, pose, yfov, size):
     """Pixel (column, row) of world points under a pinhole camera looking down -Z of
-    ``pose`` (camera-to-world), written out here independently of skincli.camera."""
+    ``pose`` (camera-to-world), written out here independently of skincli.render.camera."""
     world_to_camera = np.linalg.inv(pose)
     local = (world_to_camera[:3, :3] @ np.asarray(points, float).T).T + world_to_camera[:3, 3]
     width, height = size
@@ -180,6 +181,46 @@ def test_renderer_is_reused_across_frames(arm_rig, monkeypatch):
     monkeypatch.setattr(render_module.Renderer, "__init__", counting)
     frames, _ = rendered(arm_rig, np.linspace(0, 1, 6), animation="bend", chunk=4)
     assert len(frames) == 6 and len(created) == 1
+
+
+def skeleton_over_shadow(arm_rig):
+    """A plan that uses every adaptation of pyrender: a lit mesh, the unlit shadow, the
+    skeleton drawn again in front."""
+    options = RenderOptions(size=(32, 24), backend="osmesa", animation="bend", skeleton=True)
+    return plan_render(arm_rig, np.linspace(0, 1, 2), options)
+
+
+def test_pyrender_is_adapted_by_subclasses_and_no_method_is_replaced(arm_rig):
+    import inspect
+
+    plan = skeleton_over_shadow(arm_rig)
+    with renderer_for(arm_rig, plan) as renderer:
+        import pyrender  # bound to OSMesa by the renderer
+
+        list(render_frames(arm_rig, plan, renderer))
+        offscreen = renderer._offscreen
+        gl_renderer = offscreen._renderer
+        assert isinstance(offscreen, pyrender.OffscreenRenderer)
+        assert isinstance(gl_renderer, pyrender.renderer.Renderer)
+        assert isinstance(renderer.scene, pyrender.Scene)
+        for thing in (offscreen, gl_renderer, gl_renderer._program_cache, renderer.scene):
+            # Every method is its class's: none set on the instance.
+            assert [name for name, value in vars(thing).items() if inspect.isroutine(value)] == []
+
+
+def test_shader_programs_are_compiled_on_the_first_frame_only(arm_rig):
+    """pyrender's own cache never hits under OSMesa (its key holds a context object that
+    never compares equal): without skincli's, every frame compiled its shaders again."""
+    plan = skeleton_over_shadow(arm_rig)
+    with renderer_for(arm_rig, plan) as renderer:
+        cache = renderer._offscreen._renderer._program_cache
+        frames = render_frames(arm_rig, plan, renderer)
+        next(frames)
+        compiled, hits = cache.misses, cache.hits
+        next(frames)
+        assert compiled > 0 and cache.misses == compiled
+        assert cache.hits - hits >= compiled  # the second frame found every program
+        assert len(cache._program_cache) == compiled  # and pyrender compiled no more
 
 
 def test_plan_parts_render_the_same_frames_as_the_whole(arm_rig):
@@ -386,9 +427,9 @@ def test_backend_auto_follows_the_environment_then_the_hardware(monkeypatch):
     monkeypatch.setenv("PYOPENGL_PLATFORM", "egl")
     assert render_module.choose_backend("auto") == "egl"
     monkeypatch.delenv("PYOPENGL_PLATFORM")
-    monkeypatch.setattr(render_module, "gpu_present", lambda: False)
+    monkeypatch.setattr(render_backend, "gpu_present", lambda: False)
     assert render_module.choose_backend("auto") == "osmesa"
-    monkeypatch.setattr(render_module, "gpu_present", lambda: True)
+    monkeypatch.setattr(render_backend, "gpu_present", lambda: True)
     assert render_module.choose_backend("auto") == "egl"
     assert render_module.choose_backend("osmesa") == "osmesa"
     with pytest.raises(SkincliError, match="unknown backend"):

@@ -80,7 +80,7 @@ def _parse_color(ctx, param, value):
 
 
 def view_of(view_name, azimuth, elevation, distance, orbit):
-    from ..camera import View
+    from ..render.camera import View
 
     if distance is not None and distance <= 0:
         raise click.BadParameter("must be positive", param_hint="--distance")

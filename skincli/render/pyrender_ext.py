@@ -1,0 +1,204 @@
+"""pyrender, adapted to how skincli draws, by subclassing three of its classes:
+
+- ``Renderer`` (pyrender.renderer.Renderer): five changes, each explained at its method
+  (the shader cache in ``ProgramCache``): unlit primitives, primitives drawn in front,
+  a framebuffer multisampled only when asked, a colour-only read-back, and shader
+  programs compiled once per renderer;
+- ``OffscreenRenderer`` (pyrender.OffscreenRenderer): pyrender's offscreen context
+  (OSMesa or EGL) whose renderer is that ``Renderer``, drawn with ``render_offscreen``;
+- ``OrderedScene`` (pyrender.Scene): mesh and light nodes in the order they were added.
+
+The overridden methods are private ones of pyrender 0.1.45 / pyrender-maintained 1.0,
+which skincli pins: a new pyrender must be checked against them.
+
+Import this module only after ``backend.import_pyrender``. It imports pyrender and
+PyOpenGL at its top, and PyOpenGL binds its platform (OSMesa, EGL, a window system) on
+first import, so importing it first would bind the wrong one, or fail where no GL library
+is installed, where ``skincli inspect`` must still work. ``gl.Renderer`` imports it just
+after choosing the backend and nothing imports it at module level; importing it before
+pyrender raises ImportError. Classes at module level, rather than classes built inside a
+function from the pyrender module it is given, keep these ordinary subclasses that read
+(and are documented and tested) like any other class.
+"""
+
+from __future__ import annotations
+
+import sys
+
+if "pyrender" not in sys.modules:
+    raise ImportError("skincli.render.pyrender_ext is imported only after "
+                      "skincli.render.backend.import_pyrender, which binds OpenGL first")
+
+import numpy as np  # noqa: E402
+import pyrender  # noqa: E402
+from OpenGL import GL  # noqa: E402
+from pyrender import RenderFlags  # noqa: E402
+from pyrender.shader_program import ShaderProgramCache  # noqa: E402
+
+
+class ProgramCache(ShaderProgramCache):
+    """pyrender's shader program cache, keyed by shader files and defines alone.
+
+    pyrender keys its cache on PyOpenGL's context object as well, and under OSMesa that
+    is a fresh pointer object on every call that never compares equal, so every
+    primitive's shaders were compiled again on every frame (and the cache grew without
+    end). Each renderer has its own cache, used in its one context, so the context adds
+    nothing to the key. ``hits`` and ``misses`` count the look-ups."""
+
+    def __init__(self):
+        super().__init__()
+        self._programs: dict = {}
+        self.hits = self.misses = 0
+
+    def get_program(self, vertex_shader, fragment_shader, geometry_shader=None, defines=None):
+        key = (vertex_shader, fragment_shader, geometry_shader, tuple(sorted((defines or {}).items())))
+        if key in self._programs:
+            self.hits += 1
+        else:
+            self.misses += 1
+            # pyrender's own look-up misses too: it compiles the program and keeps it where
+            # its clear() (on delete) frees it.
+            self._programs[key] = super().get_program(vertex_shader, fragment_shader,
+                                                      geometry_shader, defines)
+        return self._programs[key]
+
+    def clear(self):
+        super().clear()
+        self._programs = {}  # freed with pyrender's: never hand them out again
+
+
+class Renderer(pyrender.renderer.Renderer):
+    """pyrender's renderer for skincli's scenes. ``unlit`` and ``in_front`` are sets of
+    ``id(primitive)``, shared with the caller, who fills them as it adds primitives;
+    ``samples``: 0 for a plain framebuffer, else multisampling with that many samples."""
+
+    def __init__(self, viewport_width, viewport_height, unlit: set, in_front: set, samples: int = 0):
+        super().__init__(viewport_width, viewport_height)
+        self.unlit = unlit
+        self.in_front = in_front
+        self.samples = samples
+        self._program_cache = ProgramCache()
+
+    def _get_primitive_program(self, primitive, flags, program_flags):
+        # Unlit primitives get the flat shader inside a lit pass, so the floor shows its
+        # exact colours (and the background's) under any lights, and weight maps theirs.
+        if id(primitive) in self.unlit and not flags & RenderFlags.DEPTH_ONLY:
+            flags |= RenderFlags.FLAT
+        return super()._get_primitive_program(primitive, flags, program_flags)
+
+    def _bind_and_draw_primitive(self, primitive, pose, program, flags):
+        if id(primitive) not in self.in_front:
+            return super()._bind_and_draw_primitive(primitive, pose, program, flags)
+        # Depth squeezed into the front thousandth of the range: drawn over everything
+        # else, yet still depth-sorted among themselves (the see-through skeleton).
+        GL.glDepthRange(0.0, 1e-3)
+        try:
+            return super()._bind_and_draw_primitive(primitive, pose, program, flags)
+        finally:
+            GL.glDepthRange(0.0, 1.0)
+
+    def _configure_main_framebuffer(self):
+        # Made once: skincli never resizes a renderer.
+        if self._main_fb is not None:
+            return
+        width, height = self.viewport_width, self.viewport_height
+        plain = _framebuffer(width, height, 0)
+        self._main_fb, self._main_cb, self._main_db = plain
+        # pyrender always takes 4x multisampling, which llvmpipe shades per sample: twice
+        # the time of a plain frame in software (--antialias fxaa filters the plain frame
+        # afterwards, in fxaa.py). Without multisampling pyrender draws straight into the
+        # framebuffer read back (it deletes both sets of ids; GL ignores a name deleted twice).
+        multisampled = _framebuffer(width, height, self.samples) if self.samples else plain
+        self._main_fb_ms, self._main_cb_ms, self._main_db_ms = multisampled
+        self._main_fb_dims = (width, height)
+
+    def _read_main_framebuffer(self, scene, flags):
+        """(colour (H, W, 3|4) uint8, None). pyrender always reads the depth buffer too and
+        converts it to linear depth in numpy (several ms a frame); this reads the colour
+        alone."""
+        width, height = self._main_fb_dims
+        if self._main_fb_ms != self._main_fb:  # resolve the multisamples
+            GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, self._main_fb_ms)
+            GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, self._main_fb)
+            GL.glBlitFramebuffer(0, 0, width, height, 0, 0, width, height,
+                                 GL.GL_COLOR_BUFFER_BIT, GL.GL_NEAREST)
+        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, self._main_fb)
+        channels, layout = (4, GL.GL_RGBA) if flags & RenderFlags.RGBA else (3, GL.GL_RGB)
+        buffer = GL.glReadPixels(0, 0, width, height, layout, GL.GL_UNSIGNED_BYTE)
+        color = np.frombuffer(buffer, dtype=np.uint8).reshape(height, width, channels)[::-1]
+        return np.ascontiguousarray(color), None
+
+
+def _framebuffer(width: int, height: int, samples: int):
+    """(framebuffer, colour, depth) ids: RGBA8 and 24-bit depth, multisampled if asked."""
+    color, depth = GL.glGenRenderbuffers(2)
+    for buffer, layout in ((color, GL.GL_RGBA), (depth, GL.GL_DEPTH_COMPONENT24)):
+        GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, buffer)
+        if samples:
+            GL.glRenderbufferStorageMultisample(GL.GL_RENDERBUFFER, samples, layout, width, height)
+        else:
+            GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, layout, width, height)
+    framebuffer = GL.glGenFramebuffers(1)
+    GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, framebuffer)
+    GL.glFramebufferRenderbuffer(GL.GL_DRAW_FRAMEBUFFER, GL.GL_COLOR_ATTACHMENT0,
+                                 GL.GL_RENDERBUFFER, color)
+    GL.glFramebufferRenderbuffer(GL.GL_DRAW_FRAMEBUFFER, GL.GL_DEPTH_ATTACHMENT,
+                                 GL.GL_RENDERBUFFER, depth)
+    return framebuffer, color, depth
+
+
+class OffscreenRenderer(pyrender.OffscreenRenderer):
+    """pyrender's offscreen context (the platform $PYOPENGL_PLATFORM names, which
+    ``import_pyrender`` set) of ``width`` x ``height`` pixels, whose renderer is
+    ``Renderer(width, height, unlit, in_front, samples)``."""
+
+    def __init__(self, width: int, height: int, unlit: set, in_front: set, samples: int = 0):
+        self._renderer_settings = (unlit, in_front, samples)  # read by _create, which __init__ calls
+        super().__init__(width, height)
+
+    def _create(self):
+        # pyrender's own _create picks the platform, makes its context current and builds a
+        # plain Renderer, which holds no GL object before its first render: ours replaces it.
+        super()._create()
+        self._renderer = Renderer(self.viewport_width, self.viewport_height, *self._renderer_settings)
+
+    def make_current(self) -> None:
+        """Make the context current, as GL calls outside ``render_offscreen`` need."""
+        self._platform.make_current()
+
+    def render_offscreen(self, scene, flags=RenderFlags.NONE):
+        """(colour (H, W, 3) uint8, None) of ``scene``: pyrender's own renderer into its
+        framebuffer, on every platform; the context must be current. (``render`` draws
+        OSMesa frames into the window buffer instead: no antialiasing, no alpha, and a
+        depth read-back it always converts.)"""
+        self._renderer.viewport_width = self.viewport_width
+        self._renderer.viewport_height = self.viewport_height
+        return self._renderer.render(scene, flags | RenderFlags.OFFSCREEN)
+
+
+class OrderedScene(pyrender.Scene):
+    """A Scene that lists its mesh and light nodes in the order they were added.
+    pyrender keeps nodes in sets, ordered by memory address, so the order it drew
+    transparent meshes at equal distances (the skeleton, the shadow) and summed the
+    lights changed from one run to the next, and with it some pixels; now every run (and
+    every --jobs worker) draws the same picture."""
+
+    def __init__(self, *args, **kwargs):
+        self._added: dict = {}  # node -> rank; first, as pyrender's __init__ may add nodes
+        super().__init__(*args, **kwargs)
+
+    def add_node(self, node, parent_node=None):
+        self._added.setdefault(node, len(self._added))
+        return super().add_node(node, parent_node)
+
+    def _in_order(self, nodes):
+        return sorted(nodes, key=self._added.__getitem__)
+
+    @property
+    def mesh_nodes(self):
+        return self._in_order(self._mesh_nodes)
+
+    @property
+    def light_nodes(self):
+        return self._in_order(self._point_light_nodes | self._spot_light_nodes
+                              | self._directional_light_nodes)

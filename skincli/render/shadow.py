@@ -1,0 +1,129 @@
+"""The floor and its soft shadow, in pure numpy: a shadow straight down (slanted away
+from the key light) as product viewers draw it, and the faded grid floor.
+
+    grid = ShadowGrid.around(bounds, scale, slant)   # the floor area, once per clip
+    darkness = shadow_field(points, grid)            # (rows, cols) in [0, 1], per frame
+
+``shadow_field`` turns the points that cast (N, 3) into a darkness map on ``grid``; the
+GL side (gl.py) lays it just above the floor as black with alpha ``darkness *
+SHADOW_STRENGTH``. The plain floor is the background colour, so there the shadow alone is
+drawn; the grid floor is ``floor_texture``, lines ``grid_step`` apart. Deterministic to
+the bit on every CPU: the blur kernel uses the C library's exp (see ``_blur``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+# Opacity of a full shadow (darkness 1): black at half opacity, so the floor shows through.
+SHADOW_STRENGTH = 0.5
+
+
+@dataclass(frozen=True)
+class ShadowGrid:
+    """The floor area a shadow can fall on: origin (x, z) of cell (0, 0), cell size,
+    shape (rows along z, columns along x), the floor height, how high above it a point
+    still casts (``reach``) and the light's slant: a point h above the floor casts at
+    (x, z) + h * slant, as under a sun that is not straight overhead."""
+
+    origin: tuple[float, float]
+    cell: float
+    shape: tuple[int, int]
+    height: float
+    reach: float
+    slant: tuple[float, float] = (0.0, 0.0)
+
+    @classmethod
+    def around(cls, bounds: np.ndarray, scale: float, slant=(0.0, 0.0),
+               resolution: int = 128) -> "ShadowGrid":
+        """A grid that catches every shadow of something inside ``bounds`` (2, 3)."""
+        reach = 0.4 * scale
+        margin = 0.12 * scale
+        offset = np.array([slant[0], 0.0, slant[1]]) * min(reach, bounds[1][1] - bounds[0][1])
+        low = np.minimum(bounds[0], bounds[0] + offset) - margin
+        high = np.maximum(bounds[1], bounds[1] + offset) + margin
+        cell = max(high[0] - low[0], high[2] - low[2]) / resolution
+        shape = (int(np.ceil((high[2] - low[2]) / cell)), int(np.ceil((high[0] - low[0]) / cell)))
+        return cls((float(low[0]), float(low[2])), float(cell), shape, float(bounds[0][1]),
+                   reach, (float(slant[0]), float(slant[1])))
+
+    def extent(self) -> tuple[float, float, float, float]:
+        """x0, z0, x1, z1 of the covered area."""
+        x0, z0 = self.origin
+        return x0, z0, x0 + self.shape[1] * self.cell, z0 + self.shape[0] * self.cell
+
+
+def shadow_slant(camera_pose: np.ndarray, towards_light_camera, length: float = 0.45):
+    """The floor offset per unit height of a shadow cast away from a light given in
+    camera space: the light's horizontal direction in the world, ``length`` long (the
+    light about 65 degrees high whatever the camera's elevation)."""
+    world = camera_pose[:3, :3] @ np.asarray(towards_light_camera, dtype=np.float64)
+    horizontal = np.array([world[0], world[2]])
+    norm = np.linalg.norm(horizontal)
+    return tuple(-length * horizontal / norm) if norm > 1e-9 else (0.0, 0.0)
+
+
+def shadow_field(points: np.ndarray, grid: ShadowGrid) -> np.ndarray:
+    """(rows, cols) shadow darkness in [0, 1] cast by points (N, 3): each point darkens
+    the cell below it (along the slant) by how close it is to the floor; a tight blur
+    makes the contact shadow under feet and a wide one the soft shadow of the body."""
+    height = points[:, 1] - grid.height
+    closeness = np.clip(1.0 - height / grid.reach, 0.0, 1.0)
+    x = points[:, 0] + grid.slant[0] * height
+    z = points[:, 2] + grid.slant[1] * height
+    col = np.floor((x - grid.origin[0]) / grid.cell).astype(np.int64)
+    row = np.floor((z - grid.origin[1]) / grid.cell).astype(np.int64)
+    rows, cols = grid.shape
+    inside = (row >= 0) & (row < rows) & (col >= 0) & (col < cols) & (closeness > 0)
+    field = np.zeros(rows * cols)
+    np.maximum.at(field, row[inside] * cols + col[inside], closeness[inside])
+    field = _dilate(field.reshape(rows, cols))
+    contact = _blur(field ** 4, 1.0)
+    body = _blur(field, 3.5)
+    return np.clip(0.5 * contact + 0.75 * body, 0.0, 1.0)
+
+
+def _dilate(field: np.ndarray) -> np.ndarray:
+    """3x3 maximum: closes the gaps between sample points."""
+    padded = np.pad(field, 1)
+    rows, cols = field.shape
+    return np.max([padded[i:i + rows, j:j + cols] for i in range(3) for j in range(3)], axis=0)
+
+
+def _blur(field: np.ndarray, sigma: float) -> np.ndarray:
+    """Separable Gaussian blur (sigma in cells), zero outside."""
+    radius = int(np.ceil(2.5 * sigma))
+    # math.exp, not np.exp: numpy's AVX-512 exp rounds differently from the C library's.
+    kernel = np.array([math.exp(-0.5 * (i / sigma) ** 2) for i in range(-radius, radius + 1)])
+    kernel /= kernel.sum()
+    for axis in (0, 1):
+        padded = np.pad(field, [(radius, radius) if a == axis else (0, 0) for a in (0, 1)])
+        length = field.shape[axis]
+        field = sum(w * np.take(padded, np.arange(i, i + length), axis=axis)
+                    for i, w in enumerate(kernel))
+    return field
+
+
+def grid_step(scale: float) -> float:
+    """A round grid spacing (1, 2 or 5 times a power of ten) near an eighth of the rig."""
+    target = scale / 8
+    power = 10 ** np.floor(np.log10(target))
+    return float(min((1, 2, 5, 10), key=lambda m: abs(np.log(m * power / target))) * power)
+
+
+def floor_texture(background, cells: float, size: int = 2048) -> np.ndarray:
+    """(size, size, 3) uint8 grid floor: the background colour with grid lines that fade
+    out towards the edge, so the floor's edge never shows."""
+    base = np.asarray(background[:3], dtype=np.float64)
+    coordinate = (np.arange(size) + 0.5) / size
+    pixels = np.abs((coordinate * cells + 0.5) % 1.0 - 0.5) / cells * size
+    line_1d = np.clip(1.2 - pixels, 0.0, 1.0)  # about a texel wide, antialiased
+    line = np.maximum(line_1d[:, None], line_1d[None, :])
+    radius = np.hypot(coordinate[:, None] - 0.5, coordinate[None, :] - 0.5) * 2  # 1 mid-edge
+    fade = np.clip((0.85 - radius) / 0.6, 0.0, 1.0) ** 2
+    ink = base * 0.7 if base.mean() > 0.5 else base + (1 - base) * 0.3
+    rgb = base + (ink - base) * (line * fade)[..., None]
+    return np.rint(rgb * 255).astype(np.uint8)
