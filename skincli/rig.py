@@ -89,8 +89,6 @@ class Rig:
             pose.morph_weights = self.mesh.morphs.defaults.copy()
         return pose
 
-    bind_pose = rest_pose  # the renderer's name until the render package lands
-
     def deform(self, pose: Pose, method: str = "lbs", max_influences: int | None = None,
                normals: bool = False):
         """Skinned vertex positions (V, 3), or (F, V, 3) for a pose of F frames; with
