@@ -40,12 +40,24 @@ def key_interval(key_times: np.ndarray, times: np.ndarray) -> tuple[np.ndarray, 
     return index, u
 
 
-def _hermite(p0, m0, p1, m1, u, span):
-    """Cubic Hermite on one interval; tangents m are per second, hence the span factor
-    (glTF's CUBICSPLINE: "tangents scaled by the key interval")."""
+def hermite(p0, m0, p1, m1, u, span):
+    """The cubic Hermite curve from p0 to p1 at local time u in [0, 1] of an interval of
+    ``span`` seconds. Tangents m0 (leaving p0) and m1 (arriving at p1) are per second, as
+    glTF's CUBICSPLINE stores them, hence the span factor ("tangents scaled by the key
+    interval"). Arrays broadcast: e.g. p, m (T, J, n) with u, span (T, 1, 1)."""
     u2, u3 = u * u, u * u * u
     return ((2 * u3 - 3 * u2 + 1) * p0 + (u3 - 2 * u2 + u) * span * m0
             + (-2 * u3 + 3 * u2) * p1 + (u3 - u2) * span * m1)
+
+
+def hermite_slope(p0, m0, p1, m1, u, span):
+    """The derivative per second of :func:`hermite` (same arguments): d/dt = d/du / span.
+    At u = 0 it is m0 and at u = 1 it is m1, up to rounding."""
+    u2 = u * u
+    # The tangents are scaled before the basis multiplies them (span * m), the order the
+    # glTF reader's resampled tangents were first computed in, so they keep their bits.
+    return ((6 * u2 - 6 * u) * p0 + (3 * u2 - 4 * u + 1) * (span * m0)
+            + (-6 * u2 + 6 * u) * p1 + (3 * u2 - 2 * u) * (span * m1)) / span
 
 
 def _dot4(a, b):
@@ -113,7 +125,7 @@ def _sample_channel(values, modes, index, u, span, tangents, is_rotation):
     if cubic.any() and tangents is not None:
         tangent_in, tangent_out = tangents
         m0, m1 = tangent_out[index], tangent_in[np.minimum(index + 1, last)]
-        curve = _hermite(a, m0, b, m1, uu[..., None], span[:, None, None])
+        curve = hermite(a, m0, b, m1, uu[..., None], span[:, None, None])
         if is_rotation:
             curve = quat.normalize(curve)
         result[:, cubic] = curve[:, cubic]

@@ -5,7 +5,7 @@ import pytest
 
 from skincli import quat
 from skincli.model import CUBICSPLINE, STEP, Clip
-from skincli.sample import output_times, parse_frames, sample_clip
+from skincli.sample import hermite, hermite_slope, output_times, parse_frames, sample_clip
 from tests.helpers import random_unit_quaternions
 
 
@@ -73,6 +73,14 @@ def test_cubic_channel_is_a_hermite_curve():
     clip.interpolation[0, 0] = CUBICSPLINE
     t, _, _ = sample_clip(clip, [0.5, 1.0, 1.5])
     np.testing.assert_allclose(t[:, 0, 0], [0.125, 1.0, 3.375], atol=1e-12)
+
+
+def test_hermite_and_its_slope_per_second():
+    # x(t) = t^3 on an interval from t = 1 to t = 3 (span 2): values 1, 27; x' = 3, 27.
+    u = np.linspace(0.0, 1.0, 9)
+    t = 1.0 + 2.0 * u
+    np.testing.assert_allclose(hermite(1.0, 3.0, 27.0, 27.0, u, 2.0), t**3, atol=1e-12)
+    np.testing.assert_allclose(hermite_slope(1.0, 3.0, 27.0, 27.0, u, 2.0), 3 * t**2, atol=1e-12)
 
 
 def test_single_key_clip_is_constant():
