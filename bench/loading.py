@@ -20,7 +20,7 @@ TARGET_SECONDS = 2.0
 
 def run(runs: int, quick: bool) -> list[Row]:
     import skincli
-    from skincli.formats.gltf_write import write_glb
+    from skincli.formats.gltf import write_glb
 
     side = 300 if quick else 1000
     rig = rigs.skinned_grid(side, side)

@@ -348,22 +348,16 @@ def file_sha256(path) -> str:
 
 def input_files(path: Path) -> list[Path]:
     """The files a rig path stands for: a folder's files (hidden ones aside), a .gltf
-    and the buffers and images it names, or the file itself."""
+    and the buffer and image files it names (found as the reader finds them), or the
+    file itself."""
     if path.is_dir():
         return sorted(p for p in path.rglob("*") if p.is_file()
                       and not any(part.startswith(".") for part in p.relative_to(path).parts))
-    files = [path]
     if path.suffix.lower() == ".gltf" and path.is_file():
-        try:
-            document = json.loads(path.read_text(encoding="utf-8"))
-            uris = [item.get("uri") for kind in ("buffers", "images")
-                    for item in document.get(kind, []) if isinstance(item, dict)]
-        except (OSError, ValueError, AttributeError):
-            uris = []
-        from urllib.parse import unquote
+        from .formats.gltf import referenced_files
 
-        files += [path.parent / unquote(u) for u in uris if isinstance(u, str) and not u.startswith("data:")]
-    return files
+        return referenced_files(path)
+    return [path]
 
 
 def _digest(path: Path, cache: dict) -> str:

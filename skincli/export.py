@@ -12,7 +12,7 @@ into place, so nothing half-written ever has the final name:
   streamed chunk by chunk;
 - ``.obj`` / ``.ply``: one file per frame, named by a printf-style pattern
   (``out/%04d.obj``, counted from 0); PLY is binary little-endian;
-- ``.glb``: the whole rig, delegated to ``skincli.formats.gltf_write.write_glb``.
+- ``.glb``: the whole rig, delegated to ``skincli.formats.gltf.write_glb``.
 """
 
 from __future__ import annotations
@@ -121,9 +121,11 @@ def output_format(output) -> str:
     if suffix == ".glb":
         import importlib.util
 
-        if importlib.util.find_spec("skincli.formats.gltf_write") is None:
+        # The package first: find_spec of a submodule raises when its package is absent.
+        if (importlib.util.find_spec("skincli.formats.gltf") is None
+                or importlib.util.find_spec("skincli.formats.gltf.writer") is None):
             raise SkincliError("writing .glb is not available in this build (no "
-                               "skincli.formats.gltf_write)", output, code="OUTPUT_FORMAT")
+                               "skincli.formats.gltf.writer)", output, code="OUTPUT_FORMAT")
     return suffix
 
 
@@ -369,9 +371,9 @@ def write_frame_files(rig: Rig, times, paths: list[Path], animation=0, method: s
 
 
 def write_glb_file(rig: Rig, path) -> None:
-    """The whole rig as glTF 2.0 binary, by skincli.formats.gltf_write.write_glb, written
+    """The whole rig as glTF 2.0 binary, by skincli.formats.gltf.write_glb, written
     under a temporary name and renamed, whatever the writer does itself."""
-    from .formats.gltf_write import write_glb
+    from .formats.gltf import write_glb
 
     path = Path(path)
     temporary = path.with_name(f".{path.name}.{os.getpid()}.part.glb")

@@ -65,7 +65,7 @@ def test_grid_faces_cover_every_cell_once_with_upward_normals():
 
 def test_skinned_grid_round_trips_through_glb(tmp_path):
     import skincli
-    from skincli.formats.gltf_write import write_glb
+    from skincli.formats.gltf import write_glb
 
     rig = rigs.skinned_grid(20, 30, joints=6)
     np.testing.assert_allclose(rig.skin.weights.sum(axis=1), 1.0)

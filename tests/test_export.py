@@ -222,8 +222,8 @@ def test_quiet_silences_and_progress_shows_for_many_frames(tmp_path, capsys):
     assert len(np.load(tmp_path / "p.npz")["times"]) == 41
 
 
-@pytest.mark.skipif(importlib.util.find_spec("skincli.formats.gltf_write") is None
-                    or importlib.util.find_spec("skincli.formats.gltf") is None,
+@pytest.mark.skipif(importlib.util.find_spec("skincli.formats.gltf") is None
+                    or importlib.util.find_spec("skincli.formats.gltf.writer") is None,
                     reason="the glTF writer or reader is not built yet")
 def test_glb_round_trip(tmp_path, capsys, arm_rig):
     out = tmp_path / "arm.glb"

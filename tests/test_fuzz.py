@@ -292,7 +292,7 @@ def generated_model() -> tuple[dict, list[bytes]]:
 
 
 def arm_as_glb(folder: Path) -> bytes:
-    from skincli.formats.gltf_write import write_glb
+    from skincli.formats.gltf import write_glb
 
     path = folder / "arm.glb"
     write_glb(skincli.load(ARM), path)

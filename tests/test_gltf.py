@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from skincli.errors import SkincliError
-from skincli.formats.gltf import read_gltf
+from skincli.formats.gltf import read_gltf, referenced_files
 from tests.helpers import pack_glb
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "fixtures"
@@ -748,3 +748,39 @@ def test_same_model_in_glb_gltf_and_embedded_forms_reads_the_same(tmp_path):
     results = [r.deform(r.sample(np.linspace(0, 1, 4))) for r in rigs]
     for other in results[1:]:
         np.testing.assert_array_equal(other, results[0])
+
+
+def test_referenced_files_are_the_files_the_reader_opens(tmp_path):
+    """An external buffer named with %20, an image in a sub-folder, a data: image and
+    one outside the folder (listed by no texture, so the reader never opens it)."""
+    import imageio.v3 as iio
+
+    from skincli.batch import input_files
+
+    b = Builder()
+    two_bone_chain(b)
+    (tmp_path / "textures").mkdir()
+    pixels = np.full((2, 2, 3), 200, np.uint8)
+    (tmp_path / "textures" / "skin.png").write_bytes(iio.imwrite("<bytes>", pixels,
+                                                                 extension=".png"))
+    b.doc["images"] = [{"uri": "textures/skin.png"}, {"uri": "data:image/png;base64,AAAA"},
+                       {"uri": "../outside.png"}, {"bufferView": 0, "mimeType": "image/png"}]
+    b.doc["textures"] = [{"source": 0}]
+    b.doc["materials"] = [{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}]
+    b.doc["meshes"][0]["primitives"][0]["material"] = 0
+    (tmp_path / "my mesh.bin").write_bytes(bytes(b.blob))
+    b.doc["buffers"] = [{"uri": "my%20mesh.bin", "byteLength": len(b.blob)}]
+    path = tmp_path / "model.gltf"
+    path.write_text(json.dumps(b.doc))
+    expected = [path, tmp_path / "my mesh.bin", tmp_path / "textures" / "skin.png"]
+    assert referenced_files(path) == expected
+    assert input_files(path) == expected  # what batch hashes for a job's rig
+    np.testing.assert_array_equal(read_gltf(path).mesh.groups[0].texture, pixels)
+    (tmp_path / "my mesh.bin").unlink()  # a named file that is absent is still listed
+    assert referenced_files(path) == expected
+    # Malformed JSON, a root that is no object, fields of the wrong type: the file alone.
+    for broken in (path.read_text()[:-7], "[1, 2]", '{"buffers": 3, "images": [7, {"uri": 5}]}'):
+        path.write_text(broken)
+        assert referenced_files(path) == [path]
+    assert referenced_files(tmp_path / "absent.gltf") == [tmp_path / "absent.gltf"]
+

@@ -12,8 +12,7 @@ import pytest
 
 import skincli
 from skincli.errors import SkincliError
-from skincli.formats.gltf import read_gltf
-from skincli.formats.gltf_write import write_glb
+from skincli.formats.gltf import read_gltf, write_glb
 from skincli.model import CUBICSPLINE, LINEAR, STEP, Clip, Mesh, MeshGroup, Skeleton, Skin
 from skincli.rig import Rig
 

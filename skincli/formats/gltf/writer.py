@@ -9,7 +9,8 @@ becomes a primitive (all share the vertex accessors) with its base colour and te
 Clips become animations with one sampler per animated (joint, channel), keeping each
 channel's LINEAR / STEP / CUBICSPLINE mode; channels that stay at the rest pose are
 left out, as glTF then holds the node's own TRS. Everything is float32 (glTF's only
-float type), every bufferView starts on a 4-byte boundary.
+float type), every bufferView starts on a 4-byte boundary. The component types, GLB
+magic and chunk ids and the names it writes are the reader's (:mod:`.constants`).
 """
 
 from __future__ import annotations
@@ -19,16 +20,16 @@ import struct
 
 import numpy as np
 
-from ..errors import SkincliError
-from ..model import CUBICSPLINE, LINEAR, ROTATION, SCALE, STEP, TRANSLATION, Clip
-from ..rig import Rig
-from .text import atomic_write_bytes
+from ...errors import SkincliError
+from ...model import CUBICSPLINE, LINEAR, Clip, Mesh
+from ...rig import Rig
+from ..text import atomic_write_bytes
+from .constants import (ARRAY_BUFFER, CHUNK_BIN, CHUNK_JSON, COMPONENT_DTYPES,
+                        ELEMENT_ARRAY_BUFFER, FLOAT, GLB_HEADER_BYTES, GLB_MAGIC, GLB_VERSION,
+                        INTERPOLATION_NAMES, PATHS, POINTS, SAMPLER_LINEAR,
+                        SAMPLER_LINEAR_MIPMAP_LINEAR, TRIANGLES, UNSIGNED_INT, UNSIGNED_SHORT,
+                        WRITTEN_TYPES)
 
-FLOAT, UNSIGNED_SHORT, UNSIGNED_INT = 5126, 5123, 5125
-ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
-TYPES = {1: "SCALAR", 2: "VEC2", 3: "VEC3", 4: "VEC4", 16: "MAT4"}
-MODE_NAMES = {LINEAR: "LINEAR", STEP: "STEP", CUBICSPLINE: "CUBICSPLINE"}
-CHANNELS = (("translation", TRANSLATION), ("rotation", ROTATION), ("scale", SCALE))
 # A channel whose every key is this close to the rest value is left out.
 REST_TOLERANCE = 1e-9
 
@@ -51,10 +52,10 @@ def glb_bytes(json_text: bytes, blob: bytes) -> bytes:
     """12-byte header, JSON chunk padded with spaces, BIN chunk padded with zeros."""
     json_text += b" " * (-len(json_text) % 4)
     blob += b"\0" * (-len(blob) % 4)
-    chunks = struct.pack("<II", len(json_text), 0x4E4F534A) + json_text
+    chunks = struct.pack("<II", len(json_text), CHUNK_JSON) + json_text
     if blob:
-        chunks += struct.pack("<II", len(blob), 0x004E4942) + blob
-    return struct.pack("<4sII", b"glTF", 2, 12 + len(chunks)) + chunks
+        chunks += struct.pack("<II", len(blob), CHUNK_BIN) + blob
+    return struct.pack("<4sII", GLB_MAGIC, GLB_VERSION, GLB_HEADER_BYTES + len(chunks)) + chunks
 
 
 def gltf_document(rig: Rig) -> tuple[dict, bytearray]:
@@ -92,10 +93,10 @@ class _Buffers:
     def accessor(self, values: np.ndarray, component: int = FLOAT, kind: str | None = None,
                  target: int | None = None, bounds: bool = False) -> int:
         """values (N, n): stored as float32, uint16 or uint32 by ``component``."""
-        dtype = {FLOAT: "<f4", UNSIGNED_SHORT: "<u2", UNSIGNED_INT: "<u4"}[component]
-        stored = np.ascontiguousarray(np.asarray(values).reshape(len(values), -1), dtype)
+        stored = np.ascontiguousarray(np.asarray(values).reshape(len(values), -1),
+                                      COMPONENT_DTYPES[component])
         accessor = {"bufferView": self.view(stored.tobytes(), target), "componentType": component,
-                    "count": len(stored), "type": kind or TYPES[stored.shape[1]]}
+                    "count": len(stored), "type": kind or WRITTEN_TYPES[stored.shape[1]]}
         if bounds:
             accessor["min"] = [float(v) for v in stored.min(axis=0)]
             accessor["max"] = [float(v) for v in stored.max(axis=0)]
@@ -170,21 +171,27 @@ def _add_mesh(document: dict, rig: Rig, buffers: _Buffers) -> None:
                               buffers.accessor(_column_major(rig.skin.inverse_bind), kind="MAT4")}]
         node["skin"] = 0
     materials, images = _materials(rig, buffers)
+    document["meshes"] = [{"name": rig.name, "primitives": _primitives(mesh, attributes, buffers)}]
+    document["materials"] = materials
+    document.update(images)
+    document["nodes"].append(node)
+    document["scenes"][0]["nodes"].append(len(document["nodes"]) - 1)
+
+
+def _primitives(mesh: Mesh, attributes: dict, buffers: _Buffers) -> list[dict]:
+    """One triangle primitive per MeshGroup with faces (material g is group g), all on
+    the same vertex attributes."""
     primitives = []
     index_type = UNSIGNED_SHORT if mesh.vertex_count <= 65535 else UNSIGNED_INT
     for g, group in enumerate(mesh.groups):
         faces = mesh.faces[group.start:group.stop]
         if len(faces):
-            primitives.append({"attributes": attributes, "material": g, "mode": 4,
+            primitives.append({"attributes": attributes, "material": g, "mode": TRIANGLES,
                                "indices": buffers.accessor(faces.reshape(-1, 1), index_type,
                                                            target=ELEMENT_ARRAY_BUFFER)})
     if not primitives:  # no triangles: keep the vertices as points
-        primitives.append({"attributes": attributes, "mode": 0})
-    document["meshes"] = [{"name": rig.name, "primitives": primitives}]
-    document["materials"] = materials
-    document.update(images)
-    document["nodes"].append(node)
-    document["scenes"][0]["nodes"].append(len(document["nodes"]) - 1)
+        primitives.append({"attributes": attributes, "mode": POINTS})
+    return primitives
 
 
 def _unit_normals(normals: np.ndarray) -> np.ndarray:
@@ -239,7 +246,8 @@ def _materials(rig: Rig, buffers: _Buffers) -> tuple[list[dict], dict]:
         materials.append(material)
     extra = {}
     if images:
-        extra = {"images": images, "samplers": [{"magFilter": 9729, "minFilter": 9987}],
+        extra = {"images": images, "samplers": [{"magFilter": SAMPLER_LINEAR,
+                                             "minFilter": SAMPLER_LINEAR_MIPMAP_LINEAR}],
                  "textures": [{"source": i, "sampler": 0} for i in range(len(images))]}
     return materials, extra
 
@@ -260,22 +268,12 @@ def _animation(rig: Rig, clip: Clip, buffers: _Buffers) -> dict:
                            code="ACCESSOR_ANIMATION_INPUT_NON_INCREASING")
     input_accessor = None
     samplers, channels = [], []
-    for path, column in CHANNELS:
-        values = _channel_values(clip, path)
-        if values is None:
-            continue
-        for j in range(rig.skeleton.joint_count):
-            if _at_rest(rig, path, values[:, j], j) and not _curved(clip, path, j):
-                continue
-            if input_accessor is None:
-                input_accessor = buffers.accessor(times[:, None], bounds=True)
-            mode = int(clip.interpolation[j, column])
-            output = _sampler_output(clip, path, values, j, mode)
-            if output is None:
-                mode, output = LINEAR, values[:, j]
-            samplers.append({"input": input_accessor, "interpolation": MODE_NAMES[mode],
-                             "output": buffers.accessor(output)})
-            channels.append({"sampler": len(samplers) - 1, "target": {"node": j, "path": path}})
+    for path, joint, mode, output in _animated_tracks(rig, clip):
+        if input_accessor is None:
+            input_accessor = buffers.accessor(times[:, None], bounds=True)
+        samplers.append({"input": input_accessor, "interpolation": INTERPOLATION_NAMES[mode],
+                         "output": buffers.accessor(output)})
+        channels.append({"sampler": len(samplers) - 1, "target": {"node": joint, "path": path}})
     if not channels:
         # A clip that holds the rest pose still needs a channel to exist in glTF.
         input_accessor = buffers.accessor(times[:, None], bounds=True)
@@ -283,6 +281,23 @@ def _animation(rig: Rig, clip: Clip, buffers: _Buffers) -> dict:
                          "output": buffers.accessor(clip.rotations[:, 0])})
         channels.append({"sampler": 0, "target": {"node": 0, "path": "rotation"}})
     return {"name": clip.name, "samplers": samplers, "channels": channels}
+
+
+def _animated_tracks(rig: Rig, clip: Clip):
+    """-> (path, joint, mode, sampler output) of every channel that leaves the rest pose,
+    path by path (translation, rotation, scale), then joint by joint."""
+    for path, (column, _) in PATHS.items():
+        values = _channel_values(clip, path)
+        if values is None:
+            continue
+        for j in range(rig.skeleton.joint_count):
+            if _at_rest(rig, path, values[:, j], j) and not _curved(clip, path, j):
+                continue
+            mode = int(clip.interpolation[j, column])
+            output = _sampler_output(clip, path, values, j, mode)
+            if output is None:
+                mode, output = LINEAR, values[:, j]
+            yield path, j, mode, output
 
 
 def _channel_values(clip: Clip, path: str) -> np.ndarray | None:
@@ -304,7 +319,7 @@ def _sampler_output(clip: Clip, path: str, values: np.ndarray, joint: int, mode:
 
 def _curved(clip: Clip, path: str, joint: int) -> bool:
     """Whether a cubic channel's tangents bend it between keys that all sit at rest."""
-    column = dict(CHANNELS)[path]
+    column, _ = PATHS[path]
     tangents = (clip.tangents or {}).get(path)
     return (int(clip.interpolation[joint, column]) == CUBICSPLINE and tangents is not None
             and bool(np.any(tangents[0][:, joint] != 0) or np.any(tangents[1][:, joint] != 0)))
