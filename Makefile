@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 EXTRAS ?= fast,generate,dask,test
 export PYOPENGL_PLATFORM ?= osmesa
 
-.PHONY: setup system-deps test test-fast test-stress demo bench lint cat clean upgrade-deps
+.PHONY: setup system-deps test test-fast test-stress demo bench lint cat mannequin clean upgrade-deps
 
 setup: system-deps $(BIN)/skincli
 	@$(BIN)/python -c "import os; os.environ['PYOPENGL_PLATFORM']='osmesa'; \
@@ -57,6 +57,9 @@ lint:
 
 cat:
 	$(BIN)/python tools/make_cat.py assets/cat
+
+mannequin:
+	$(BIN)/python tools/make_mannequin.py assets/mannequin
 
 clean:
 	rm -rf $(VENV) .pytest_cache .hypothesis cat.mp4
