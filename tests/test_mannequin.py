@@ -342,10 +342,12 @@ def test_every_joint_drives_some_skin(rig, dense_weights):
     assert not idle
 
 
-def test_no_vertex_follows_two_legs_or_an_arm_and_a_leg(rig, dense_weights):
+def test_no_vertex_follows_two_limbs(rig, dense_weights):
+    """Not both legs, not an arm and a leg (and not both arms either)."""
     groups = np.array([limb_group(n) or "" for n in rig.skeleton.names])
     touched = {g: (dense_weights[:, groups == g] > 0).any(axis=1) for g in set(groups) - {""}}
     assert not np.any(touched["leg_l"] & touched["leg_r"])
+    assert not np.any(touched["arm_l"] & touched["arm_r"])
     for arm in ("arm_l", "arm_r"):
         for leg in ("leg_l", "leg_r"):
             assert not np.any(touched[arm] & touched[leg]), f"{arm} and {leg} share vertices"

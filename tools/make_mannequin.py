@@ -171,7 +171,7 @@ def limb_parts(suffix: str, s: float) -> list[Part]:
     def p(name):
         return BIND[joint(f"{name}_{suffix}")]
 
-    arm = (("ellipsoid", m(0.160, 1.405, -0.022), (0.078, 0.066, 0.068)),   # deltoid
+    arm = (("ellipsoid", m(0.155, 1.405, -0.022), (0.070, 0.063, 0.065)),   # deltoid
            ("tube", (p("upper_arm"), p("forearm"), p("hand")), (0.050, 0.039, 0.027)),
            ("ellipsoid", m(0.310, 1.402, -0.020), (0.125, 0.050, 0.052)),   # biceps
            ("ellipsoid", m(0.525, 1.405, -0.024), (0.085, 0.045, 0.047)))   # forearm
@@ -482,7 +482,7 @@ def tpose_clip(skel: Skeleton) -> Clip:
                 np.full((J, 3), LINEAR, np.uint8))
 
 
-ARM_DOWN = 1.22  # radians the arms drop from the T-pose at rest (70 degrees)
+ARM_DOWN = 1.30  # radians the arms drop from the T-pose at rest (74.5 degrees)
 CLAVICLE_DOWN = 0.08  # of which the clavicle takes this much
 
 
