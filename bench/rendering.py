@@ -28,36 +28,44 @@ TARGET_SHARE = 5.0  # sampling + skinning under 5% of frame time
 
 
 def plan_for(rig, frames: int, **settings):
-    from skincli.render import RenderOptions, plan_render
+    """(poser, plan) of the first clip's first ``frames`` frames. The plan keeps no posed
+    geometry, so drawing it poses and skins every frame, as a long render does."""
+    from skincli.frames import Poser, Posing
+    from skincli.render import Look, Style, plan_render
     from skincli.timeline import output_times
 
     times = output_times(rig.clip(0), None, None, 1.0, True)[:frames]
-    return plan_render(rig, times, RenderOptions(size=SIZE, backend="osmesa", **settings))
+    poser = Poser(rig, Posing(), len(times))
+    plan = plan_render(poser, times, Look(size=SIZE, backend="osmesa", **settings), Style(), keep=False)
+    return poser, plan
 
 
-def skincli_pass(rig, plan) -> float:
+def skincli_pass(rig, planned) -> float:
     """Seconds per frame of ``render_frames`` over the plan, after one warm-up draw."""
     from skincli.render import render_frames, renderer_for
 
-    renderer = renderer_for(rig, plan)
+    poser, plan = planned
+    renderer = renderer_for(poser, plan)
     try:
         renderer.set_camera(plan.shot.poses[0])
         renderer.draw(rig.mesh.vertices, rig.mesh.normals)  # compiles shaders, uploads
         start = time.perf_counter()
-        for _ in render_frames(rig, plan, renderer):
+        for _ in render_frames(poser, plan, renderer):
             pass
         return (time.perf_counter() - start) / len(plan)
     finally:
         renderer.close()
 
 
-def bare_pass(rig, plan, positions, normals, multisampled: bool) -> float:
+def bare_pass(rig, planned, positions, normals, multisampled: bool) -> float:
     """Seconds per frame of bare pyrender drawing ``positions``/``normals`` (F, V, 3),
     a new mesh node per frame, after one warm-up frame."""
     import pyrender
 
-    from skincli.render import SKIN_COLOR, _add_lights, srgb_to_linear
+    from skincli.render import SKIN_COLOR, srgb_to_linear
+    from skincli.render.gl import _add_lights
 
+    plan = planned[1]
     renderer = pyrender.OffscreenRenderer(*SIZE)
     scene = pyrender.Scene(bg_color=(0.925, 0.93, 0.94, 1.0), ambient_light=(0.16, 0.16, 0.17))
     shot = plan.shot
@@ -95,13 +103,12 @@ def bare_pass(rig, plan, positions, normals, multisampled: bool) -> float:
         renderer.delete()
 
 
-def geometry_pass(rig, plan) -> float:
+def geometry_pass(rig, planned) -> float:
     """Seconds per frame of sampling and skinning (positions and normals) alone, in
     the chunks ``render_frames`` uses."""
-    from skincli.render import frame_geometry
-
+    poser, plan = planned
     start = time.perf_counter()
-    for _ in frame_geometry(rig, plan.times, plan.options):
+    for _ in poser.chunks(plan.times):
         pass
     return (time.perf_counter() - start) / len(plan)
 
@@ -111,7 +118,7 @@ def measure_rig(rig, frames: int, runs: int) -> dict[str, list[float]]:
     default = plan_for(rig, frames)
     plain = plan_for(rig, frames, antialias="off")
     multisampled = plan_for(rig, frames, antialias="msaa")
-    positions, normals = rig.deform(rig.sample(default.times), normals=True)
+    positions, normals = rig.deform(rig.sample(default[1].times), normals=True)
     configurations = {
         "default": lambda: skincli_pass(rig, default),
         "off": lambda: skincli_pass(rig, plain),

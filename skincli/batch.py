@@ -90,6 +90,7 @@ class Job:
     output: str = ""  # relative to OUTDIR, as written
     arguments: list[str] = field(default_factory=list)  # the command's arguments
     files: dict = field(default_factory=dict)  # input file -> sha256 (or "missing")
+    request: object = None  # what the row asks (skincli.requests), once parsed
     key: str = ""  # hash of the inputs
     rig_key: str = ""  # hash of what loading the rig depends on
     error: str | None = None  # why the row cannot run
@@ -225,9 +226,8 @@ def _prepare(job: Job, base: Path, outdir: Path, digests: dict) -> None:
     arguments, paths = command_arguments(command, job.command, fields, base, job.defaulted)
     target = str(outdir / job.output) + ("/" if job.output.endswith("/") else "")
     job.arguments = arguments + ["-o", target] + (["--jobs", "1"] if job.command == "export" else [])
-    # Bad option values fail here, before any worker starts.
-    with command.make_context(job.command, list(job.arguments), obj={"quiet": True}):
-        pass
+    # Bad option values fail here, before any worker starts; workers get the request.
+    job.request = request_of(job.command, command, job.arguments)
     job.files = {given_path: _digest(resolved, digests) for given_path, resolved in paths}
     from . import __version__
 
@@ -249,6 +249,20 @@ def _safe_name(name: str) -> str:
 
 def _plain(value):
     return value if isinstance(value, (str, int, float, bool, list)) or value is None else str(value)
+
+
+def request_of(name: str, command: click.Command, arguments: list[str]):
+    """The request ``skincli NAME ARGUMENTS`` means, by the command's own parser."""
+    import importlib
+
+    from .requests import RequestError
+
+    with command.make_context(name, list(arguments), obj={"quiet": True}) as ctx:
+        request = importlib.import_module(f"skincli.commands.{name}").request_of(ctx.params)
+    try:
+        return request.validate()
+    except RequestError as error:
+        raise click.BadParameter(error.detail, param_hint=error.option) from None
 
 
 def command_of(name: str) -> click.Command:
@@ -385,12 +399,13 @@ def _digest(path: Path, cache: dict) -> str:
 
 @dataclass(frozen=True)
 class TaskSpec:
-    """What a worker needs of a job: its keys, the command's arguments, where its parts go."""
+    """What a worker needs of a job: its keys, its request (``skincli.requests``), where
+    its parts go."""
 
     key: str
     rig_key: str
     command: str
-    arguments: tuple
+    request: object
     strict: bool
     parts: str  # folder of the job's raw frame parts
     outdir: str
@@ -398,16 +413,15 @@ class TaskSpec:
 
 @dataclass
 class PlanResult:
-    """A planned render: frame count, frame rate, the plan (None when it cannot travel
-    between processes: then the plan task rendered every part itself), what loading
-    the rig takes, the output path and the rig's warnings."""
+    """A planned render: frame count, frame rate, the plan, the output path, the rig's
+    warnings and the frames posed at once (parts are whole multiples of it)."""
 
     count: int
     fps: float
     plan: object
-    rig_arguments: dict
     output: str
     warnings: list
+    chunk: int
 
 
 class _Cache:
@@ -453,44 +467,34 @@ def run_task(function, *args):
         return function(*args)
 
 
-def _run_command(spec: TaskSpec, take_over=None) -> None:
-    obj = {"quiet": True, "strict": spec.strict, "debug": False}
-    if take_over is not None:
-        obj["write_frames"] = take_over
-    command_of(spec.command).main(args=list(spec.arguments), prog_name=f"skincli {spec.command}",
-                                  standalone_mode=False, obj=obj)
+def _context(spec: TaskSpec):
+    from .run import Context
+
+    return Context(quiet=True, strict=spec.strict)
+
+
+def _rig(spec: TaskSpec):
+    """The job's rig, loaded once per worker (and kept for its other parts)."""
+    from .run import load_rig
+
+    rig = _RIGS.get(spec.rig_key)
+    if rig is None:
+        rig = _RIGS.put(spec.rig_key, load_rig(spec.request.rig, _context(spec)))
+    return rig
 
 
 def plan_task(spec: TaskSpec, chunk: int) -> PlanResult:
-    """Run a render or weights job's command until it has its plan."""
-    import pickle
+    """Plan a render or weights job: its rig loaded, the camera fitted to the whole clip."""
+    from .run import SETUPS, check_output
 
-    captured = {}
-
-    def take_over(ctx, rig, plan, output, fps):
-        captured.update(rig=rig, plan=plan, output=output, fps=fps, params=ctx.params)
-
-    _run_command(spec, take_over)
-    if not captured:
-        raise SkincliError(f"skincli {spec.command} finished without frames to render")
-    rig, plan = captured["rig"], captured["plan"]
-    _RIGS.put(spec.rig_key, rig)
-    params = captured["params"]
-    rig_arguments = dict(path=params.get("rig"), mesh=params.get("mesh"),
-                         skeleton=params.get("skeleton"),
-                         animations=list(params.get("animation_files") or ()),
-                         weights=params.get("weights"))
+    request = spec.request.validate()
+    check_output(request.output)
+    rig = _rig(spec)
+    setup = SETUPS[type(request)](request, rig, _context(spec))
+    plan = setup.plan(request.look, keep=False)
     warnings = [f"{f.line()} [{f.code}]" for f in rig.findings if f.severity == "warning"]
-    result = PlanResult(len(plan), float(captured["fps"]), plan, rig_arguments,
-                        str(captured["output"]), warnings)
-    try:
-        pickle.dumps(plan)
-    except (pickle.PicklingError, AttributeError, TypeError):
-        # Per-frame colours from a local function: render everything here.
-        for part in split_frames(len(plan), plan.options.chunk, chunk):
-            _render_part(spec, rig, plan, part)
-        result.plan = None
-    return result
+    return PlanResult(len(plan), float(setup.times.rate), plan, request.output, warnings,
+                      setup.poser.chunk)
 
 
 def split_frames(count: int, step: int, chunk: int) -> list[tuple[int, int]]:
@@ -504,37 +508,26 @@ def part_path(parts: str, part: tuple[int, int]) -> Path:
     return Path(parts) / f"{part[0]:06d}-{part[1]:06d}.npy"
 
 
-def chunk_task(spec: TaskSpec, plan, rig_arguments: dict, part: tuple[int, int]) -> int:
+def chunk_task(spec: TaskSpec, plan, part: tuple[int, int]) -> int:
     """Render frames part[0]:part[1] of the plan into the job's parts folder."""
-    rig = _RIGS.get(spec.rig_key)
-    if rig is None:
-        from . import load
-
-        rig = _RIGS.put(spec.rig_key, load(**rig_arguments))
-    return _render_part(spec, rig, plan, part)
-
-
-def _render_part(spec: TaskSpec, rig, plan, part) -> int:
     import numpy as np
 
+    from .files import atomic_stream
+    from .frames import Poser
     from .render import render_frames, renderer_for
 
+    poser = Poser(_rig(spec), plan.posing, len(plan))
     renderer = _RENDERERS.get(spec.key)
     if renderer is None:
-        renderer = _RENDERERS.put(spec.key, renderer_for(rig, plan))
+        renderer = _RENDERERS.put(spec.key, renderer_for(poser, plan))
     frames = []
-    for image in render_frames(rig, plan.part(slice(*part)), renderer):
+    for image in render_frames(poser, plan.part(slice(*part)), renderer):
         frames.append(image)
         _maybe_exit()
     target = part_path(spec.parts, part)
     target.parent.mkdir(parents=True, exist_ok=True)
-    temporary = target.with_name(f".{target.name}.{os.getpid()}.partial")
-    try:
-        with open(temporary, "wb") as stream:
-            np.lib.format.write_array(stream, np.stack(frames), allow_pickle=False)
-        os.replace(temporary, target)
-    finally:
-        temporary.unlink(missing_ok=True)
+    with atomic_stream(target) as stream:
+        np.lib.format.write_array(stream, np.stack(frames), allow_pickle=False)
     return len(frames)
 
 
@@ -584,31 +577,9 @@ def assemble_task(spec: TaskSpec, count: int, fps: float, output: str) -> dict:
 
 def export_task(spec: TaskSpec) -> dict:
     """Run an export job whole; -> {output file: sha256}."""
-    from . import export
+    from .run import export
 
-    _run_command(spec)
-    command = command_of("export")
-    with command.make_context("export", list(spec.arguments), obj={"quiet": True}) as ctx:
-        params = ctx.params
-    output = params["output"]
-    count = 1
-    if export.output_format(output) in export.PER_FRAME_FORMATS and "%" in Path(output).name:
-        count = _export_count(params)
-    return checksums(export.output_paths(output, count), Path(spec.outdir))
-
-
-def _export_count(params: dict) -> int:
-    from . import load
-    from .commands.common import requested_times
-    from .commands.export import _parse_times
-
-    if params.get("times_text") is not None:
-        return len(_parse_times(params["times_text"]))
-    rig = load(params.get("rig"), mesh=params.get("mesh"), skeleton=params.get("skeleton"),
-               animations=list(params.get("animation_files") or ()), weights=params.get("weights"))
-    _, times = requested_times(rig, params["animation"], params["frames"], params["fps"],
-                               params["speed"], params["loop"])
-    return len(times)
+    return checksums(export(spec.request, _context(spec)), Path(spec.outdir))
 
 
 def checksums(files, outdir: Path) -> dict:
@@ -784,7 +755,7 @@ class Manifest:
         entry.update(values)
 
     def save(self, force: bool = False) -> None:
-        from .formats.text import atomic_write_text
+        from .files import atomic_write_text
 
         if not force and time.monotonic() - self.saved < self.interval:
             return
@@ -861,7 +832,7 @@ class Batch:
                 entry = self.manifest.jobs[job.name]
                 run.count, run.outputs = entry.get("frames"), entry.get("outputs", {})
             else:
-                run.spec = TaskSpec(job.key, job.rig_key, job.command, tuple(job.arguments),
+                run.spec = TaskSpec(job.key, job.rig_key, job.command, job.request,
                                     self.settings.strict, str(self.outdir / PARTS / job.key[:24]),
                                     str(self.outdir))
                 if job.command == "export":
@@ -946,22 +917,17 @@ class Batch:
             self.push(run, "export", 0, export_task, run.spec)
         elif phase == "chunk":
             part = next(p for p in run.remaining if p[0] == start)
-            self.push(run, "chunk", start, chunk_task, run.spec, plan.plan, plan.rig_arguments, part)
+            self.push(run, "chunk", start, chunk_task, run.spec, plan.plan, part)
         else:
             self.push(run, "assemble", 0, assemble_task, run.spec, run.count, plan.fps, plan.output)
 
     def _plan_done(self, run: Run, start, plan: PlanResult) -> None:
         run.plan, run.count, run.warnings = plan, plan.count, plan.warnings
-        if plan.plan is None:  # rendered whole by the plan task
-            run.frames += plan.count
-        else:
-            chunk = plan.plan.options.chunk
-            for part in split_frames(plan.count, chunk, self.settings.chunk):
-                if part_path(run.spec.parts, part).is_file():
-                    continue  # rendered by an earlier, interrupted run
-                run.remaining.add(part)
-                self.push(run, "chunk", part[0], chunk_task, run.spec, plan.plan,
-                          plan.rig_arguments, part)
+        for part in split_frames(plan.count, plan.chunk, self.settings.chunk):
+            if part_path(run.spec.parts, part).is_file():
+                continue  # rendered by an earlier, interrupted run
+            run.remaining.add(part)
+            self.push(run, "chunk", part[0], chunk_task, run.spec, plan.plan, part)
         if not run.remaining:
             self._repush(run, "assemble", 0)
 
@@ -1088,7 +1054,7 @@ def summary_table(report: dict) -> str:
 def run_batch(jobs_path, outdir, settings: Settings, defaults: dict | None = None,
               quiet: bool = False) -> dict:
     """Run the job list into ``outdir``; -> the report (also OUTDIR/report.json)."""
-    from .formats.text import atomic_write_text
+    from .files import atomic_write_text
     from .progress import note
 
     jobs_path, outdir = Path(jobs_path), Path(os.path.abspath(outdir))

@@ -19,7 +19,3 @@
 - Arrays are float64 unless stated; shapes are written (F, J, 4): F frames or times,
   J joints, B bones (the joints a skin binds to), V vertices, K influences per vertex.
 """
-
-QUATERNION_ORDER = "xyzw"
-UP_AXIS = 1  # Y
-IDENTITY_QUATERNION = (0.0, 0.0, 0.0, 1.0)

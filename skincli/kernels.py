@@ -249,7 +249,13 @@ def worthwhile(vertices, bone_matrices) -> bool:
     (..., B, 4, 4) is large enough for the kernel (MIN_VERTEX_FRAMES). By size only,
     so which path a call takes never depends on what ran before it."""
     frames = int(np.prod(np.shape(bone_matrices)[:-3], dtype=np.int64))
-    return len(vertices) * frames >= MIN_VERTEX_FRAMES
+    return worth_compiling(len(vertices), frames)
+
+
+def worth_compiling(vertex_count: int, frame_count: int) -> bool:
+    """Whether skinning ``vertex_count`` vertices in ``frame_count`` frames in all is
+    worth the kernel (MIN_VERTEX_FRAMES)."""
+    return vertex_count * frame_count >= MIN_VERTEX_FRAMES
 
 
 def available() -> bool:

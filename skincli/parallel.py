@@ -1,6 +1,6 @@
 """Work spread over worker processes: a small process pool that knows which task each
-worker runs, frames rendered by several processes and handed back in order, and the
-``--jobs N|auto`` option of ``render`` and ``export``.
+worker runs, and frames rendered (or exported) by several processes and handed back in
+order, for ``--jobs N|auto`` of ``render`` and ``export``.
 
 Workers come from multiprocessing's fork server where the platform has one (Linux,
 macOS), else they are spawned; never forked from this process, whose GL context and
@@ -17,9 +17,9 @@ bounded however long the clip, and yields results in task order.
         for frames in ordered(pool, _render_part, parts, window=4):
             ...
 
-Frames are split at multiples of the plan's skinning chunk (``RenderOptions.chunk``),
-so every worker poses and skins exactly the batches of frames one process would, and
-the pictures are the same bytes as with ``--jobs 1``.
+Frames are split at multiples of the skinning chunk (``frames.CHUNK``), so every
+worker poses and skins exactly the batches of frames one process would, and the
+pictures are the same bytes as with ``--jobs 1``.
 """
 
 from __future__ import annotations
@@ -31,8 +31,6 @@ import threading
 import traceback
 from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Iterator
-
-import click
 
 # Estimated cost of one rendered frame in one process (software GL on this class of
 # machine): a fixed part and a part per pixel; 640x480 comes to ~50 ms.
@@ -59,28 +57,6 @@ def available_cores() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except (AttributeError, OSError):
         return max(1, os.cpu_count() or 1)
-
-
-def parse_jobs(ctx, param, value):
-    """Click callback: "auto" or a positive integer."""
-    if value is None or str(value).strip().lower() == "auto":
-        return "auto"
-    try:
-        count = int(value)
-    except ValueError:
-        raise click.BadParameter(f"{value!r}: expected a number of processes or auto") from None
-    if count < 1:
-        raise click.BadParameter(f"{value!r}: needs at least 1 process")
-    return count
-
-
-def jobs_option(command):
-    """--jobs N|auto (default auto: see the help text and ``render_jobs``)."""
-    return click.option(
-        "-j", "--jobs", default="auto", show_default=True, metavar="N|auto", callback=parse_jobs,
-        help="Worker processes, each with its own OpenGL context; frames are written in "
-        "order. auto: one per core, or 1 when the work is too short to gain from more "
-        "(starting workers costs about a second).")(command)
 
 
 def choose_jobs(requested, parts: int, estimated_seconds: float, cores: int | None = None) -> int:
@@ -184,7 +160,7 @@ class TaskError:
 
         code = error.code if isinstance(error, SkincliError) else None
         # click's own text names the option ("Invalid value for '--size': ...").
-        message = error.format_message() if isinstance(error, click.ClickException) else str(error)
+        message = error.format_message() if hasattr(error, "format_message") else str(error)
         return cls(type(error).__name__, message, code,
                    "".join(traceback.format_exception(type(error), error, error.__traceback__)))
 
@@ -494,31 +470,31 @@ def ordered(pool: WorkerPool, function: Callable, items: Iterable, window: int,
 
 
 # ----------------------------------------------------------------------------------------
-# Rendering with several processes
+# Rendering and exporting with several processes
 
 
-def render_jobs(requested, frame_count: int, options) -> int:
-    """Processes for rendering ``frame_count`` frames with ``options`` (RenderOptions; see
-    ``choose_jobs``); 1 when the options cannot be sent to another process (per-frame
-    colours computed by a local function)."""
+def render_jobs(requested, poser, frame_count: int, size, style) -> int:
+    """Processes for rendering ``frame_count`` frames of ``size`` (see ``choose_jobs``);
+    1 when the style cannot be sent to another process (colours from a local function)."""
     import pickle
 
-    width, height = options.size
+    width, height = size
     estimate = frame_count * (FRAME_SECONDS + PIXEL_SECONDS * width * height)
-    parts = len(frame_parts(frame_count, options.chunk, 1))
-    jobs = choose_jobs(requested, parts, estimate)
+    jobs = choose_jobs(requested, len(frame_parts(frame_count, poser.chunk, 1)), estimate)
     if jobs > 1:
         try:
-            pickle.dumps(options)
+            pickle.dumps(style)
         except (pickle.PicklingError, AttributeError, TypeError):
             return 1
     return jobs
 
 
 def _render_setup(rig, plan):
+    from .frames import Poser
     from .render import renderer_for
 
-    return rig, plan, renderer_for(rig, plan)
+    poser = Poser(rig, plan.posing, len(plan))
+    return poser, plan, renderer_for(poser, plan)
 
 
 def _render_part(state, frames: slice):
@@ -527,21 +503,21 @@ def _render_part(state, frames: slice):
 
     from .render import render_frames
 
-    rig, plan, renderer = state
-    return np.stack(list(render_frames(rig, plan.part(frames), renderer)))
+    poser, plan, renderer = state
+    return np.stack(list(render_frames(poser, plan.part(frames), renderer)))
 
 
-def frames_in_order(rig, plan, jobs: int = 1) -> Iterator:
+def frames_in_order(poser, plan, jobs: int = 1) -> Iterator:
     """The frames of ``plan`` as ``render.render_frames`` gives them, (H, W, 3) uint8 one
     at a time, rendered by ``jobs`` worker processes (each with its own GL context)."""
     from .render import render_frames
 
     if jobs <= 1:
-        yield from render_frames(rig, plan)
+        yield from render_frames(poser, plan)
         return
-    parts = frame_parts(len(plan), plan.options.chunk, jobs)
-    prepare_render_workers(plan.options.backend)
-    with WorkerPool(jobs, _render_setup, (rig, plan), worker_environment(jobs)) as pool:
+    parts = frame_parts(len(plan), poser.chunk, jobs)
+    prepare_render_workers(plan.look.backend)
+    with WorkerPool(jobs, _render_setup, (poser.rig, plan), worker_environment(jobs)) as pool:
         results = ordered(pool, _render_part, parts, window=jobs + 1)
         try:
             for frames in results:
@@ -550,69 +526,48 @@ def frames_in_order(rig, plan, jobs: int = 1) -> Iterator:
             results.close()
 
 
-# ----------------------------------------------------------------------------------------
-# Exporting with several processes
+def export_jobs(requested, vertex_count: int, kind: str, frame_count: int) -> int:
+    """Processes for exporting ``frame_count`` frames of ``vertex_count`` vertices as
+    ``kind`` (".npz", ".obj", ".ply"): auto uses several only for OBJ text, whose
+    formatting dominates; the others copy arrays, cheaper than sending them between
+    processes."""
+    from .frames import chunk_size
 
-
-def export_jobs(requested, rig, kind: str, frame_count: int) -> int:
-    """Processes for exporting ``frame_count`` frames as ``kind`` (".npz", ".obj",
-    ".ply"): auto uses several only for OBJ text, whose formatting dominates; the
-    others copy arrays, cheaper than sending them between processes."""
-    from .export import chunk_frames, vertex_count
-
-    vertices = vertex_count(rig)
-    parts = len(frame_parts(frame_count, chunk_frames(vertices), 1))
-    estimate = frame_count * vertices * OBJ_VERTEX_SECONDS if kind == ".obj" else 0.0
+    parts = len(frame_parts(frame_count, chunk_size(vertex_count), 1))
+    estimate = frame_count * vertex_count * OBJ_VERTEX_SECONDS if kind == ".obj" else 0.0
     return choose_jobs(requested, parts, estimate)
 
 
-def _export_setup(rig, times, settings):
-    return rig, times, settings
+def _export_setup(rig, posing, times):
+    from .frames import Poser
+
+    return Poser(rig, posing, len(times)), times
 
 
-def _export_arrays(state, frames: slice):
-    """(start, positions, normals, joints) of one part, as export.deformed_chunks."""
-    import numpy as np
-
-    from .export import deformed_chunks
-
-    rig, times, settings = state
-    chunks = list(deformed_chunks(rig, times[frames], **settings))
-    positions = np.concatenate([c[1] for c in chunks])
-    joints = np.concatenate([c[3] for c in chunks])
-    return frames.start, positions, None, joints
-
-
-def _export_files(state, frames: slice, paths):
-    """The file contents of one part's frames (export.frame_file_bytes)."""
+def _export_part(state, item):
+    """One part's chunks (``Frames``, without normals for .npz) or frame files' bytes."""
     from .export import frame_file_bytes
 
-    rig, times, settings = state
-    return list(frame_file_bytes(rig, times[frames], paths, first=frames.start, **settings))
+    poser, times = state
+    frames, paths = item
+    if paths is None:
+        return list(poser.chunks(times[frames], normals=False, first=frames.start))
+    return list(frame_file_bytes(poser, times[frames], paths, first=frames.start))
 
 
-def export_in_order(rig, times, kind: str, jobs: int, paths=None, **settings) -> Iterator:
-    """For ".npz": chunks (start, positions, None, joints) as export.deformed_chunks
-    yields them; for ".obj"/".ply": each frame file's bytes. Computed by ``jobs``
-    processes, in order. ``settings``: deformed_chunks' keyword arguments."""
-    from .export import chunk_frames, vertex_count
+def export_in_order(rig, posing, times, jobs: int, paths=None) -> Iterator:
+    """The chunks of ``times`` (``frames.Frames``, without normals), or, given the
+    per-frame ``paths`` of .obj/.ply files, each file's bytes; computed by ``jobs``
+    processes, in order."""
+    from .export import vertex_count
+    from .frames import chunk_size
 
-    parts = frame_parts(len(times), chunk_frames(vertex_count(rig)), jobs)
-    with WorkerPool(jobs, _export_setup, (rig, times, settings), worker_environment(jobs)) as pool:
-        if kind == ".npz":
-            results = ordered(pool, _export_arrays, parts, window=jobs + 1)
-        else:
-            results = ordered(pool, _call_files, [(p, paths[p]) for p in parts], window=jobs + 1)
+    parts = frame_parts(len(times), chunk_size(vertex_count(rig)), jobs)
+    items = [(part, None if paths is None else paths[part]) for part in parts]
+    with WorkerPool(jobs, _export_setup, (rig, posing, times), worker_environment(jobs)) as pool:
+        results = ordered(pool, _export_part, items, window=jobs + 1)
         try:
             for result in results:
-                if kind == ".npz":
-                    yield result
-                else:
-                    yield from result
+                yield from result
         finally:
             results.close()
-
-
-def _call_files(state, item):
-    frames, paths = item
-    return _export_files(state, frames, paths)

@@ -6,8 +6,9 @@ consume requests and never see click (ozz-animation's jobs: a plain struct, vali
 then run). A batch row is parsed into the same request by the same command's parser,
 so a job means exactly what the command means.
 
-The values are already parsed (a size is a (W, H) pair, a colour an RGB triple of
-floats); ``validate()`` checks what parsing cannot (ranges, combinations) and raises
+``Look`` (the pictures' size, camera, background, floor, backend, antialiasing) is
+``render.look.Look``. The values are already parsed (a size is a (W, H) pair, a colour
+an RGB triple of floats); ``validate()`` checks what parsing cannot (ranges, combinations) and raises
 ``RequestError`` naming the field as the command line spells it. The parsers of the
 textual forms (``parse_size``, ``parse_color``, ``parse_antialias``, ``parse_jobs``) live
 here too, so the command line and job lists share one spelling of every option.
@@ -19,20 +20,16 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from .errors import SkincliError
+from .render.look import ANTIALIAS, BACKENDS, FLOORS, VIEWS, Look
 
 MODES = ("skin", "bind", "skeleton", "weights", "distortion")
 SKINNING = ("lbs", "dqs", "cor")
-VIEWS = ("three-quarter", "front", "side", "top")
-FLOORS = ("shadow", "grid", "none")
-BACKENDS = ("auto", "osmesa", "egl")
-ANTIALIAS = ("fxaa", "msaa", "off")
 INTERPOLATIONS = ("linear", "step")
 WEIGHT_VIEWS = ("bone", "dominant", "influences")
 # Job lists give flags as yes/no: for --antialias those mean fxaa/off.
 ANTIALIAS_WORDS = {"true": "fxaa", "yes": "fxaa", "on": "fxaa", "1": "fxaa",
                    "false": "off", "no": "off", "none": "off", "0": "off"}
 SIZE_LIMITS = (16, 8192)
-BACKGROUND = (0.925, 0.93, 0.94)
 
 
 class RequestError(SkincliError):
@@ -105,38 +102,17 @@ class Timing:
                 raise RequestError("--frames", str(error)) from None
 
 
-@dataclass(frozen=True)
-class Look:
-    """How pictures look: size (W, H) pixels, the camera (a named view, optional
-    azimuth/elevation in degrees and distance in the rig's units, a turntable), the
-    background (sRGB floats), floor, OpenGL backend and antialiasing."""
-
-    size: tuple[int, int] = (640, 480)
-    camera: str = "three-quarter"
-    azimuth: float | None = None
-    elevation: float | None = None
-    distance: float | None = None
-    orbit: bool = False
-    background: tuple[float, float, float] = BACKGROUND
-    floor: str = "shadow"
-    backend: str = "auto"
-    antialias: str = "fxaa"
-
-    def validate(self) -> None:
-        low, high = SIZE_LIMITS
-        if not all(low <= n <= high for n in self.size):
-            raise RequestError("--size", f"each side must be {low}..{high} pixels")
-        _choice("--camera", self.camera, VIEWS)
-        _choice("--floor", self.floor, FLOORS)
-        _choice("--backend", self.backend, BACKENDS)
-        _choice("--antialias", self.antialias, ANTIALIAS)
-        if self.distance is not None and not self.distance > 0:
-            raise RequestError("--distance", "must be positive")
-
-    def view(self):
-        from .render.camera import View
-
-        return View.named(self.camera, self.azimuth, self.elevation, self.distance, self.orbit)
+def validate_look(look: Look) -> None:
+    """A Look's values checked (``render.look.Look`` holds them)."""
+    low, high = SIZE_LIMITS
+    if not all(low <= n <= high for n in look.size):
+        raise RequestError("--size", f"each side must be {low}..{high} pixels")
+    _choice("--camera", look.camera, VIEWS)
+    _choice("--floor", look.floor, FLOORS)
+    _choice("--backend", look.backend, BACKENDS)
+    _choice("--antialias", look.antialias, ANTIALIAS)
+    if look.distance is not None and not look.distance > 0:
+        raise RequestError("--distance", "must be positive")
 
 
 @dataclass(frozen=True)
@@ -227,7 +203,7 @@ class CompareRequest:
         _choice("--mode", self.mode, ("skin", "distortion"))
         Skinning(self.methods[0], self.max_influences).validate()
         self.timing.validate()
-        self.look.validate()
+        validate_look(self.look)
         return self
 
 
@@ -262,7 +238,7 @@ REQUESTS = {"render": RenderRequest, "weights": WeightsRequest, "compare": Compa
 def _validate_parts(request) -> None:
     request.timing.validate()
     request.skinning.validate()
-    request.look.validate()
+    validate_look(request.look)
 
 
 def _choice(option: str, value, choices) -> None:
@@ -320,6 +296,6 @@ def parse_jobs(text) -> int | str:
     return count
 
 
-__all__ = ["RigSource", "Timing", "Look", "Skinning", "RenderRequest", "WeightsRequest",
+__all__ = ["RigSource", "Timing", "Look", "Skinning", "validate_look", "RenderRequest", "WeightsRequest",
            "CompareRequest", "ExportRequest", "RequestError", "REQUESTS", "replace",
            "parse_size", "parse_color", "parse_antialias", "parse_jobs"]

@@ -50,10 +50,12 @@ class Rig:
             validate.check_rig(self)
             self.checked = True
 
-    def clip(self, animation: int | str = 0) -> Clip:
-        """A clip by index or name. A name matches exactly, or else ignoring case when
-        only one clip has it so; unknown names list close matches, ambiguous ones the
-        candidates."""
+    def clip(self, animation: int | str | Clip = 0) -> Clip:
+        """A clip by index or name (or the clip itself). A name matches exactly, or else
+        ignoring case when only one clip has it so; unknown names list close matches,
+        ambiguous ones the candidates."""
+        if isinstance(animation, Clip):
+            return animation
         if not self.animations:
             raise SkincliError("has no animations", self.source, code="NO_ANIMATION")
         if isinstance(animation, str) and not animation.lstrip("-").isdigit():
@@ -66,7 +68,7 @@ class Rig:
                                code="UNKNOWN_ANIMATION")
         return self.animations[index]
 
-    def sample(self, time, animation: int | str = 0, interpolation: str | None = None,
+    def sample(self, time, animation: int | str | Clip = 0, interpolation: str | None = None,
                loop: bool = False) -> Pose:
         """Global joint transforms at ``time`` seconds (a scalar or an array of F times),
         with the mesh's morph target weights."""

@@ -20,13 +20,14 @@ from __future__ import annotations
 import io
 import os
 import re
-import secrets
 import shutil
 from pathlib import Path
 
 import numpy as np
 
 from .errors import SkincliError
+from .files import atomic_write_bytes, make_folders, remove_folders, temporary_beside
+from .files import check_writable as check_paths
 
 VIDEO_SUFFIXES = (".mp4",)
 PATTERN = re.compile(r"%0?\d*d")
@@ -60,21 +61,10 @@ def output_kind(path, frame_count: int) -> str:
 
 def check_writable(path, frame_count: int) -> str:
     """The output kind of ``path``, after refusing (before any work) outputs that cannot
-    be written: a parent that is a file, a folder without write permission, a file name
-    that is a folder; and, for .mp4, an ffmpeg that does not run."""
+    be written (``files.check_writable``) and, for .mp4, an ffmpeg that does not run."""
     kind = output_kind(path, frame_count)
-    target = Path(path)
-    if kind == "sequence":
-        target = SequenceWriter.folder_of(path) / "frame"
-    elif target.is_dir():
-        raise SkincliError("is a folder, not a file name", target, code="OUTPUT_UNWRITABLE")
-    existing = target.parent
-    while not existing.exists() and existing != existing.parent:
-        existing = existing.parent
-    if not existing.is_dir():
-        raise SkincliError(f"is not a folder: cannot write {path}", existing, code="OUTPUT_UNWRITABLE")
-    if not os.access(existing, os.W_OK | os.X_OK):
-        raise SkincliError("folder is not writable", existing, code="OUTPUT_UNWRITABLE")
+    target = SequenceWriter.folder_of(path) / "frame" if kind == "sequence" else Path(path)
+    check_paths([target])
     if kind == "mp4":
         check_ffmpeg()
     return kind
@@ -106,31 +96,6 @@ def open_writer(path, fps: float, frame_count: int) -> "FrameWriter":
     writer = {"mp4": Mp4Writer, "gif": GifWriter, "sequence": SequenceWriter,
               "png": PngWriter}[kind]
     return writer(path, fps, frame_count)
-
-
-def _temporary_name(target: Path, suffix: str = "") -> Path:
-    """A hidden name beside ``target`` that no other run picks."""
-    return target.parent / f".{target.name}.{secrets.token_hex(4)}.partial{suffix}"
-
-
-def _make_parent(target: Path) -> list[Path]:
-    """Create target's folder; -> the folders this created, deepest first."""
-    missing = [f for f in [target.parent, *target.parent.parents] if not f.exists()]
-    try:
-        target.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        raise SkincliError(f"cannot create the output folder: {error.strerror}", target.parent,
-                           code="OUTPUT_UNWRITABLE") from None
-    return missing
-
-
-def _remove_folders(folders: list[Path]) -> None:
-    """Remove folders an aborted writer created, deepest first, if still empty."""
-    for folder in folders:
-        try:
-            folder.rmdir()
-        except OSError:
-            break
 
 
 class FrameWriter:
@@ -175,7 +140,7 @@ class FrameWriter:
 
     def _abort(self) -> None:
         self.abort()
-        _remove_folders(self._created)
+        remove_folders(self._created)
 
     # Subclasses: _start (first frame's size known), _write, commit, abort.
     def _start(self) -> None:
@@ -194,13 +159,13 @@ class Mp4Writer(FrameWriter):
 
     def __init__(self, path, fps, frame_count):
         super().__init__(path, fps, frame_count)
-        self.temporary = _temporary_name(self.target, self.target.suffix)
+        self.temporary = temporary_beside(self.target, self.target.suffix)
         self._encoder = None
 
     def _start(self) -> None:
         import imageio_ffmpeg
 
-        self._created = _make_parent(self.target)
+        self._created = make_folders([self.target.parent])
         width, height = (n + n % 2 for n in self.size)
         self._encoder = imageio_ffmpeg.write_frames(
             str(self.temporary), (width, height), fps=self.fps, codec="libx264",
@@ -292,9 +257,7 @@ class GifWriter(FrameWriter):
         # GIF delays are in hundredths of a second.
         first.save(buffer, format="GIF", save_all=True, append_images=rest, loop=0,
                    duration=max(2, round(100 / self.fps)) * 10, optimize=False, disposal=1)
-        from .formats.text import atomic_write_bytes
-
-        self._created = _make_parent(self.target)
+        self._created = make_folders([self.target.parent])
         atomic_write_bytes(self.target, buffer.getvalue())
 
     def abort(self) -> None:
@@ -319,11 +282,9 @@ class PngWriter(FrameWriter):
         self._png = encode_png(frame)
 
     def commit(self) -> None:
-        from .formats.text import atomic_write_bytes
-
         if not self.written:
             raise SkincliError("no frames to write", self.target, code="OUTPUT_EMPTY")
-        self._created = _make_parent(self.target)
+        self._created = make_folders([self.target.parent])
         atomic_write_bytes(self.target, self._png)
 
     def abort(self) -> None:
@@ -353,7 +314,7 @@ class SequenceWriter(FrameWriter):
         self.folder = self.folder_of(path)
         name = Path(str(path)).name
         self.pattern = name if PATTERN.search(name) else "%04d.png"
-        self.temporary = _temporary_name(self.folder)
+        self.temporary = temporary_beside(self.folder)
         self._encoder = None
 
     @staticmethod
@@ -365,7 +326,7 @@ class SequenceWriter(FrameWriter):
         return Path(os.path.abspath(text.rstrip("/" + os.sep) or "."))
 
     def _start(self) -> None:
-        self._created = _make_parent(self.folder)
+        self._created = make_folders([self.folder.parent])
         self.temporary.mkdir()
         self._encoder = EncodingThread()
 

@@ -70,3 +70,22 @@ def angle_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
     relative = quat.multiply(quat.conjugate(quat.normalize(a)), quat.normalize(b))
     return 2.0 * np.arctan2(np.linalg.norm(relative[..., :3], axis=-1), np.abs(relative[..., 3]))
+
+
+def plan_for(rig, times, size=(64, 48), mode="skin", animation=0, skinning="lbs",
+             max_influences=None, interpolation=None, loop=False, skeleton=False, keep=True,
+             **settings):
+    """(poser, plan) of a render of ``rig`` at ``times`` with the command line's settings
+    by name (size, camera, orbit, background, floor, backend, antialias; mode; the
+    style's vertex_colors, lit, ...), the way ``skincli render`` builds them."""
+    from skincli.frames import Poser, Posing
+    from skincli.render import Look, Style, plan_render
+
+    look_fields = {"camera", "azimuth", "elevation", "distance", "orbit", "background", "floor",
+                   "backend", "antialias"}
+    look = Look(size=tuple(size), **{k: v for k, v in settings.items() if k in look_fields})
+    style = Style(skeleton=skeleton, **{k: v for k, v in settings.items() if k not in look_fields})
+    posing = Posing(animation, interpolation, loop, skinning, max_influences, bind=mode == "bind",
+                    mesh=mode != "skeleton")
+    poser = Poser(rig, posing, len(np.atleast_1d(times)))
+    return poser, plan_render(poser, np.asarray(times, float), look, style, keep=keep)

@@ -7,7 +7,6 @@ declared sizes are refused before anything is allocated."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import subprocess
@@ -280,8 +279,6 @@ def test_check_rig_refuses_a_singular_inverse_bind(arm_rig):
 
 # ---------------------------------------------------------------- the machine, not the input
 
-needs_render = pytest.mark.skipif(importlib.util.find_spec("skincli.commands.render") is None,
-                                  reason="the render command is not built yet")
 # Imported at start-up through PYTHONPATH: makes loading one shared library fail, as on a
 # machine without it.
 HIDE_LIBRARY = '''
@@ -312,7 +309,6 @@ def one_line(result) -> str:
     return lines[0]
 
 
-@needs_render
 @pytest.mark.parametrize("backend, library, package", [("osmesa", "OSMesa", "libosmesa6"),
                                                        ("egl", "EGL", "libegl1")])
 def test_missing_opengl_library_names_the_package(tmp_path, backend, library, package):
@@ -325,7 +321,6 @@ def test_missing_opengl_library_names_the_package(tmp_path, backend, library, pa
     assert list(out.iterdir()) == []
 
 
-@needs_render
 @pytest.mark.parametrize("program", ["missing", "broken"])
 def test_missing_or_broken_ffmpeg_is_named_before_rendering(tmp_path, program):
     exe = tmp_path / "ffmpeg"
@@ -338,7 +333,6 @@ def test_missing_or_broken_ffmpeg_is_named_before_rendering(tmp_path, program):
     assert list(out.iterdir()) == []
 
 
-@needs_render
 @pytest.mark.parametrize("name", ["pose.png", "clip.gif", "clip.mp4", "frames/%04d.png"])
 def test_unwritable_render_output_is_refused_before_loading(tmp_path, name):
     blocker = tmp_path / "file"

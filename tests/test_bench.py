@@ -32,7 +32,7 @@ def test_unknown_section_is_refused():
 
 
 def test_bending_ellipsoid_is_closed_and_bends_only_its_top():
-    from skincli.render import is_closed_outward
+    from skincli.render.geometry import is_closed_outward
 
     rig = rigs.bending_ellipsoid(3)
     mesh = rig.mesh

@@ -8,7 +8,7 @@ import pytest
 
 from skincli import colormap
 from skincli.cli import main
-from skincli.commands.compare import label_height
+from skincli.render.compose import label_height
 from tests.conftest import ARM, CAT, ROOT
 
 TWIST = ROOT / "assets" / "twist"

@@ -2,7 +2,6 @@
 clamping and --loop, per-frame OBJ/PLY read back by trimesh, and outputs that cannot be
 written refused before any work with nothing left behind."""
 
-import importlib.util
 
 import numpy as np
 import pytest
@@ -42,34 +41,47 @@ def test_npz_fields_match_the_python_api(tmp_path, capsys, arm_rig):
     assert str(data["animation_name"]) == "bend"
 
 
+def poser_of(rig, clip, times, loop=False):
+    from skincli.frames import Poser, Posing
+
+    return Poser(rig, Posing(clip, loop=loop), len(times))
+
+
 def test_streamed_npz_equals_the_arrays_in_memory(tmp_path, monkeypatch, arm_rig):
-    monkeypatch.setattr(export_module, "CHUNK_BYTES", 96 * arm_rig.mesh.vertex_count * 3)
-    assert export_module.chunk_frames(arm_rig.mesh.vertex_count) == 3  # 11 frames: 4 chunks
+    from skincli import frames
+
+    monkeypatch.setattr(frames, "CHUNK_BYTES", 96 * arm_rig.mesh.vertex_count * 3)
+    assert frames.chunk_size(arm_rig.mesh.vertex_count) == 3  # 11 frames: 4 chunks
     times = np.linspace(-0.2, 1.3, 11)
     chunks = []
-    export_module.write_npz(tmp_path / "s.npz", arm_rig, times, "wave", loop=True,
-                            advance=chunks.append)
+    poser = poser_of(arm_rig, "wave", times, loop=True)
+    export_module.write_npz(tmp_path / "s.npz", arm_rig, times, poser.chunks(times, normals=False),
+                            "wave", "lbs", advance=chunks.append)
     assert chunks == [3, 3, 3, 2]
-    expected = export_module.export_arrays(arm_rig, times, "wave", loop=True)
+    pose = arm_rig.sample(times, "wave", loop=True)
+    expected = {**export_module.npz_header(arm_rig, times, "wave", "lbs"),
+                "positions": arm_rig.deform(pose), "joints": pose.translations}
     with np.load(tmp_path / "s.npz") as data:
         assert sorted(data.files) == sorted(expected)
         for name, array in expected.items():
             assert data[name].dtype == array.dtype and data[name].shape == array.shape, name
             np.testing.assert_array_equal(data[name], array)
-    np.testing.assert_array_equal(expected["positions"],
-                                  arm_rig.deform(arm_rig.sample(times, "wave", loop=True)))
 
 
 def test_interrupted_npz_leaves_nothing_partial(tmp_path, monkeypatch, arm_rig):
-    monkeypatch.setattr(export_module, "CHUNK_BYTES", 96 * arm_rig.mesh.vertex_count)
+    from skincli import frames
+
+    monkeypatch.setattr(frames, "CHUNK_BYTES", 96 * arm_rig.mesh.vertex_count)
     out = tmp_path / "out.npz"
     out.write_bytes(b"previous")
 
     def interrupt(count):
         raise KeyboardInterrupt
 
+    times = np.linspace(0, 1, 5)
     with pytest.raises(KeyboardInterrupt):
-        export_module.write_npz(out, arm_rig, np.linspace(0, 1, 5), advance=interrupt)
+        export_module.write_npz(out, arm_rig, times, poser_of(arm_rig, 0, times).chunks(times),
+                                "bend", "lbs", advance=interrupt)
     assert out.read_bytes() == b"previous" and [p.name for p in tmp_path.iterdir()] == ["out.npz"]
 
 
@@ -222,9 +234,6 @@ def test_quiet_silences_and_progress_shows_for_many_frames(tmp_path, capsys):
     assert len(np.load(tmp_path / "p.npz")["times"]) == 41
 
 
-@pytest.mark.skipif(importlib.util.find_spec("skincli.formats.gltf") is None
-                    or importlib.util.find_spec("skincli.formats.gltf.writer") is None,
-                    reason="the glTF writer or reader is not built yet")
 def test_glb_round_trip(tmp_path, capsys, arm_rig):
     out = tmp_path / "arm.glb"
     status, err = export(capsys, ARM, "-o", out)
@@ -244,16 +253,12 @@ REFERENCES = [("Fox_Walk_lbs", "Fox.glb"), ("Fox_Survey_dqs", "Fox.glb"),
               ("SimpleSkin_Anim_0_lbs", "SimpleSkin/glTF-Embedded/SimpleSkin.gltf")]
 
 
-@pytest.mark.skipif(importlib.util.find_spec("skincli.formats.gltf") is None,
-                    reason="the glTF reader is not built yet")
 @pytest.mark.parametrize("reference, model", REFERENCES)
 def test_export_of_gltf_matches_blender(shared, tmp_path, capsys, reference, model):
     """End to end through the command: Blender's skinned positions, in the reference's
     vertex order, within 1e-5 of the bounding-box diagonal."""
     expected = np.load(shared / "fixtures" / "reference" / f"{reference}.npz")
     method = str(expected["method"])
-    if importlib.util.find_spec(f"skincli.{method}") is None and method != "lbs":
-        pytest.skip(f"skinning method {method} is not built yet")
     out = tmp_path / "out.npz"
     times = ",".join(repr(float(t)) for t in expected["times"])
     status, err = export(capsys, shared / "fixtures" / "gltf" / model, "--times", times,

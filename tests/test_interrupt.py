@@ -7,7 +7,6 @@ same way."""
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import signal
 import subprocess
@@ -23,8 +22,6 @@ from skincli import export as export_module
 from tests.conftest import ARM, ROOT
 
 PREVIOUS = b"an earlier render that must survive"
-needs_render = pytest.mark.skipif(importlib.util.find_spec("skincli.commands.render") is None,
-                                  reason="the render command is not built yet")
 
 
 def entry_point() -> list[str]:
@@ -42,7 +39,6 @@ def read_lines(stream, into: list[str]) -> threading.Thread:
     return thread
 
 
-@needs_render
 @pytest.mark.slow
 @pytest.mark.parametrize("output, target", [("out.mp4", "process"), ("out.mp4", "group"),
                                             ("out.gif", "group"),
@@ -87,6 +83,12 @@ def test_sigint_during_render_leaves_nothing_partial(tmp_path, output, target):
     assert existing.read_bytes() == PREVIOUS
 
 
+def frame_files(rig, times, paths):
+    from skincli.frames import Poser, Posing
+
+    return export_module.frame_file_bytes(Poser(rig, Posing(), len(times)), times, paths)
+
+
 class Interrupt(Exception):
     """Stands for the KeyboardInterrupt of Ctrl-C, raised from inside the writer."""
 
@@ -106,7 +108,8 @@ def test_interrupted_frame_files_leave_nothing_and_keep_older_files(tmp_path, ar
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        export_module.write_frame_files(arm_rig, np.linspace(0, 1, 6), paths, advance=advance)
+        export_module.write_frame_files(paths, frame_files(arm_rig, np.linspace(0, 1, 6), paths),
+                                        advance=advance)
     assert sorted(p.name for p in folder.iterdir()) == [older.name]
     assert older.read_bytes() == PREVIOUS
 
@@ -114,7 +117,7 @@ def test_interrupted_frame_files_leave_nothing_and_keep_older_files(tmp_path, ar
 def test_completed_frame_files_replace_older_ones(tmp_path, arm_rig):
     paths = export_module.output_paths(str(tmp_path / "%02d.obj"), 3)
     paths[1].write_bytes(PREVIOUS)
-    export_module.write_frame_files(arm_rig, np.linspace(0, 1, 3), paths)
+    export_module.write_frame_files(paths, frame_files(arm_rig, np.linspace(0, 1, 3), paths))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["00.obj", "01.obj", "02.obj"]
     assert paths[1].read_bytes() != PREVIOUS and paths[1].read_text().startswith("# skincli")
 
@@ -132,7 +135,6 @@ def test_export_creates_no_folder_when_it_fails(tmp_path, capsys, monkeypatch):
     assert list(tmp_path.iterdir()) == []
 
 
-@needs_render
 @pytest.mark.parametrize("name", ["out.mp4", "out.gif", "out.png", "frames/%04d.png"])
 def test_a_writer_that_fails_at_the_end_leaves_nothing(tmp_path, monkeypatch, name):
     """The last step (ffmpeg finishing the file, the rename) failing must not leave the
@@ -178,7 +180,6 @@ def catches_sigterm(pid: int) -> bool:
     return bool(int(caught, 16) >> (signal.SIGTERM - 1) & 1)
 
 
-@needs_render
 @pytest.mark.slow
 @pytest.mark.parametrize("delay", [0.1, 0.3, 0.6, 1.0, 2.0])
 def test_ctrl_c_at_any_moment_of_a_parallel_render_prints_one_line(tmp_path, delay):

@@ -17,6 +17,7 @@ from skincli import quat
 from skincli.cli import main
 from skincli.model import Clip
 from tests.conftest import ROOT
+from tests.helpers import angle_between
 from tests.test_cat import segment_distance, triangle_areas, winding_numbers
 
 MANNEQUIN = ROOT / "assets" / "mannequin"
@@ -42,7 +43,7 @@ def rig():
 @pytest.fixture(scope="module")
 def at(rig):
     """Bind position (3,) of a joint by name."""
-    names, bind = rig.skeleton.names, rig.bind_pose().translations
+    names, bind = rig.skeleton.names, rig.rest_pose().translations
     return lambda name: bind[names.index(name)]
 
 
@@ -255,11 +256,11 @@ def test_rest_pose_is_the_t_pose_with_identity_rotations(rig):
     np.testing.assert_allclose(rig.skin.inverse_bind[:, :3, :3],
                                np.broadcast_to(np.eye(3), (skeleton.joint_count, 3, 3)), atol=1e-12)
     bind = -rig.skin.inverse_bind[:, :3, 3]
-    np.testing.assert_allclose(rig.bind_pose().translations, bind, atol=1e-12)
+    np.testing.assert_allclose(rig.rest_pose().translations, bind, atol=1e-12)
 
 
 def test_every_joint_lies_inside_the_body(rig):
-    bind = rig.bind_pose().translations
+    bind = rig.rest_pose().translations
     winding = winding_numbers(bind, rig.mesh.vertices, rig.mesh.faces)
     outside = [n for n, w in zip(rig.skeleton.names, winding) if abs(w - 1) > 1e-6]
     assert not outside
@@ -360,7 +361,7 @@ def test_each_vertex_follows_a_joint_near_it(rig, dense_weights):
     within 20 cm of their joint (a hand's length). No vertex on one side follows a
     joint of the other side."""
     skeleton = rig.skeleton
-    bind = rig.bind_pose().translations
+    bind = rig.rest_pose().translations
     strongest = dense_weights.argmax(axis=1)
     vertices = rig.mesh.vertices
     distance = np.linalg.norm(vertices - bind[strongest], axis=1)
@@ -514,7 +515,7 @@ def test_idle_breathes_shifts_its_weight_and_turns_its_head(rig, at, idle):
     assert np.ptp(pose.translations[:, names.index("hips"), 0]) > 0.03
     for joint in ("spine_02", "spine_03", "shoulder_l", "shoulder_r"):
         q = rig.clip("idle").rotations[:, names.index(joint)]
-        angle = np.degrees(quat.angle_between(q, q[:1]))
+        angle = np.degrees(angle_between(q, q[:1]))
         assert 0.3 < angle.max() < 10, f"{joint} does not breathe subtly"
     # Feet planted: ankles and balls of the feet do not move; nothing sinks into the floor.
     for joint in ("foot_l", "foot_r", "toes_l", "toes_r"):

@@ -20,7 +20,7 @@ from skincli import parallel
 from skincli.cli import main
 from skincli.parallel import WorkerPool, choose_jobs, frame_parts, ordered
 from tests.conftest import ARM, ROOT
-from tests.helpers import processes_with_env
+from tests.helpers import plan_for, processes_with_env
 
 TWIST = ROOT / "assets" / "twist"
 
@@ -60,13 +60,13 @@ def test_auto_uses_one_process_for_short_work_and_explicit_counts_are_capped():
     assert choose_jobs(2, parts=1, estimated_seconds=60) == 1
 
 
-def test_auto_renders_long_clips_with_a_worker_per_core():
-    from skincli.render import RenderOptions
+def test_auto_renders_long_clips_with_a_worker_per_core(arm_rig):
+    from skincli.render import Style
 
-    options = RenderOptions(size=(640, 480), backend="osmesa")
-    assert parallel.render_jobs("auto", 2000, options) == parallel.available_cores()
-    assert parallel.render_jobs("auto", 20, options) == 1
-    assert parallel.render_jobs(2, 20, options) == 1  # 20 frames: one part
+    poser, _ = plan_for(arm_rig, [0.0], size=(640, 480), animation="bend")
+    assert parallel.render_jobs("auto", poser, 2000, (640, 480), Style()) == parallel.available_cores()
+    assert parallel.render_jobs("auto", poser, 20, (640, 480), Style()) == 1
+    assert parallel.render_jobs(2, poser, 20, (640, 480), Style()) == 1  # 20 frames: one part
 
 
 def test_bad_jobs_values_are_usage_errors(tmp_path, capsys):
@@ -148,11 +148,11 @@ def test_the_scene_lists_meshes_and_lights_in_the_order_they_were_added(arm_rig)
     """pyrender keeps nodes in sets, ordered by memory address: the order transparent
     layers were drawn and lights summed, and so some pixels, changed between processes.
     The renderer's scene lists them in the order they were added, the same everywhere."""
-    from skincli.render import RenderOptions, plan_render, renderer_for
+    from skincli.render import renderer_for
 
-    options = RenderOptions(size=(32, 24), backend="osmesa", animation="bend", skeleton=True)
-    plan = plan_render(arm_rig, np.linspace(0, 1, 2), options)
-    with renderer_for(arm_rig, plan) as renderer:
+    poser, plan = plan_for(arm_rig, np.linspace(0, 1, 2), size=(32, 24), backend="osmesa",
+                           animation="bend", skeleton=True)
+    with renderer_for(poser, plan) as renderer:
         scene = renderer.scene
         added = list(scene._added)
         meshes = [n for n in added if n in scene._mesh_nodes]
@@ -165,11 +165,10 @@ def test_separate_processes_draw_the_same_bytes(shared):
     """Four worker processes (each its own memory layout) render a BVH skeleton over the
     soft shadow, the case where the order once changed the pictures."""
     import skincli
-    from skincli.render import RenderOptions, plan_render
 
     rig = skincli.load(shared / "fixtures" / "bvh" / "cmu_12_01_walk.bvh")
-    options = RenderOptions(size=(64, 48), backend="osmesa", mode="skeleton")
-    plan = plan_render(rig, np.linspace(1.6, 1.7, 4), options)
+    _, plan = plan_for(rig, np.linspace(1.6, 1.7, 4), size=(64, 48), backend="osmesa",
+                       mode="skeleton", keep=False)
     with WorkerPool(4, parallel._render_setup, (rig, plan)) as pool:
         for worker in range(4):
             pool.submit(worker, parallel._render_part, slice(0, 4))
@@ -215,16 +214,16 @@ def test_an_error_in_a_worker_stops_the_render_and_leaves_no_output(tmp_path, ar
     from dataclasses import replace
 
     from skincli.errors import SkincliError
-    from skincli.render import RenderOptions, plan_render
     from skincli.write import open_writer
 
-    options = RenderOptions(size=(32, 24), backend="osmesa", animation="bend", chunk=4)
-    plan = plan_render(arm_rig, np.linspace(0, 1, 40), options)
-    plan = replace(plan, options=replace(options, backend="nonsense"))
+    poser, plan = plan_for(arm_rig, np.linspace(0, 1, 40), size=(32, 24), backend="osmesa",
+                           animation="bend", keep=False)
+    poser.chunk = 4  # ten parts
+    plan = replace(plan, look=replace(plan.look, backend="nonsense"))
     target = tmp_path / "out.mp4"
     with pytest.raises(SkincliError, match="unknown backend"):
         with open_writer(target, 30, len(plan)) as writer:
-            for image in parallel.frames_in_order(arm_rig, plan, jobs=2):
+            for image in parallel.frames_in_order(poser, plan, jobs=2):
                 writer.write(image)
     assert list(tmp_path.iterdir()) == []
 
@@ -258,17 +257,18 @@ def test_ctrl_c_with_jobs_stops_every_worker_and_leaves_nothing(tmp_path):
 # export --jobs
 
 
+CAT_VERTICES = 11356
+
+
 def export_processes(frames: int, suffix: str) -> int:
     """How many processes `export --jobs 2` of the cat really uses for ``frames`` frames."""
-    import skincli
-
-    return parallel.export_jobs(2, skincli.load(ROOT / "assets" / "cat"), suffix, frames)
+    return parallel.export_jobs(2, CAT_VERTICES, suffix, frames)
 
 
 @pytest.mark.slow
 def test_ply_files_with_two_jobs_are_the_bytes_of_one(tmp_path):
-    """Parts are whole skinning batches (61 frames of the 11k-vertex cat): 63 frames
-    make two, so the second worker's files carry frame numbers from 61 on."""
+    """Parts are whole skinning batches (32 frames of the 11k-vertex cat): 63 frames
+    make two, so the second worker's files carry frame numbers from 32 on."""
     assert export_processes(63, ".ply") == 2
     common = ["-a", "walk", "--frames", "0:5", "--fps", "300"]
     assert run("export", *common, "--jobs", "1", "-o", f"{tmp_path}/one/%03d.ply") == 0
@@ -293,13 +293,10 @@ def test_npz_with_two_jobs_holds_the_arrays_of_one(tmp_path):
 
 def test_auto_spreads_only_obj_text_over_processes():
     """Formatting OBJ text is the costly part of an export; .npz and .ply are copies."""
-    import skincli
-
-    cat = skincli.load(ROOT / "assets" / "cat")
-    assert parallel.export_jobs("auto", cat, ".npz", 5000) == 1
-    assert parallel.export_jobs("auto", cat, ".ply", 5000) == 1
-    assert parallel.export_jobs("auto", cat, ".obj", 5000) == parallel.available_cores()
-    assert parallel.export_jobs("auto", cat, ".obj", 10) == 1
+    assert parallel.export_jobs("auto", CAT_VERTICES, ".npz", 5000) == 1
+    assert parallel.export_jobs("auto", CAT_VERTICES, ".ply", 5000) == 1
+    assert parallel.export_jobs("auto", CAT_VERTICES, ".obj", 5000) == parallel.available_cores()
+    assert parallel.export_jobs("auto", CAT_VERTICES, ".obj", 10) == 1
 
 
 def test_the_fork_servers_preload_survives_modules_that_cannot_load():

@@ -7,13 +7,16 @@ import pytest
 
 import skincli
 from skincli import colormap
+from skincli import frames as frames_module
 from skincli import render as render_module
 from skincli.cli import main
 from skincli.errors import SkincliError
-from skincli.render import RenderOptions, camera, plan_render, render_frames, renderer_for
+from skincli.render import camera, plan_render, render_frames, renderer_for
 from skincli.render import backend as render_backend
+from skincli.render import geometry, shadow
 from skincli.render.fxaa import edge_pixels, fxaa, luma
 from tests.conftest import ARM, CAT
+from tests.helpers import plan_for
 
 SIZE = (160, 120)
 BACKGROUND = (0.9, 0.9, 0.9)
@@ -23,8 +26,8 @@ def rendered(rig, times, **options):
     """All frames of a small OSMesa render, as a list of (H, W, 3) uint8."""
     settings = dict(size=SIZE, backend="osmesa", background=BACKGROUND, floor="none")
     settings.update(options)
-    plan = plan_render(rig, np.asarray(times, float), RenderOptions(**settings))
-    return list(render_frames(rig, plan)), plan
+    poser, plan = plan_for(rig, times, **settings)
+    return list(render_frames(poser, plan)), plan
 
 
 def foreground(image, background=BACKGROUND, tolerance=12):
@@ -132,7 +135,7 @@ def test_camera_pose_matches_what_is_drawn(arm_rig):
 def test_orbit_turns_the_camera_a_full_circle_at_one_distance(arm_rig):
     times = np.linspace(0, 1, 8)
     frames, plan = rendered(arm_rig, times, animation="bend", mode="bind",
-                            view=camera.View(orbit=True))
+                            orbit=True)
     eyes = plan.shot.poses[:, :3, 3] - plan.shot.target
     distances = np.linalg.norm(eyes, axis=1)
     np.testing.assert_allclose(distances, distances[0])
@@ -179,25 +182,26 @@ def test_renderer_is_reused_across_frames(arm_rig, monkeypatch):
         original(self, *args, **kwargs)
 
     monkeypatch.setattr(render_module.Renderer, "__init__", counting)
-    frames, _ = rendered(arm_rig, np.linspace(0, 1, 6), animation="bend", chunk=4)
+    monkeypatch.setattr(frames_module, "CHUNK", 4)  # two chunks
+    frames, _ = rendered(arm_rig, np.linspace(0, 1, 6), animation="bend")
     assert len(frames) == 6 and len(created) == 1
 
 
 def skeleton_over_shadow(arm_rig):
     """A plan that uses every adaptation of pyrender: a lit mesh, the unlit shadow, the
     skeleton drawn again in front."""
-    options = RenderOptions(size=(32, 24), backend="osmesa", animation="bend", skeleton=True)
-    return plan_render(arm_rig, np.linspace(0, 1, 2), options)
+    return plan_for(arm_rig, np.linspace(0, 1, 2), size=(32, 24), backend="osmesa",
+                    animation="bend", skeleton=True)
 
 
 def test_pyrender_is_adapted_by_subclasses_and_no_method_is_replaced(arm_rig):
     import inspect
 
-    plan = skeleton_over_shadow(arm_rig)
-    with renderer_for(arm_rig, plan) as renderer:
+    poser, plan = skeleton_over_shadow(arm_rig)
+    with renderer_for(poser, plan) as renderer:
         import pyrender  # bound to OSMesa by the renderer
 
-        list(render_frames(arm_rig, plan, renderer))
+        list(render_frames(poser, plan, renderer))
         offscreen = renderer._offscreen
         gl_renderer = offscreen._renderer
         assert isinstance(offscreen, pyrender.OffscreenRenderer)
@@ -211,10 +215,10 @@ def test_pyrender_is_adapted_by_subclasses_and_no_method_is_replaced(arm_rig):
 def test_shader_programs_are_compiled_on_the_first_frame_only(arm_rig):
     """pyrender's own cache never hits under OSMesa (its key holds a context object that
     never compares equal): without skincli's, every frame compiled its shaders again."""
-    plan = skeleton_over_shadow(arm_rig)
-    with renderer_for(arm_rig, plan) as renderer:
+    poser, plan = skeleton_over_shadow(arm_rig)
+    with renderer_for(poser, plan) as renderer:
         cache = renderer._offscreen._renderer._program_cache
-        frames = render_frames(arm_rig, plan, renderer)
+        frames = render_frames(poser, plan, renderer)
         next(frames)
         compiled, hits = cache.misses, cache.hits
         next(frames)
@@ -225,10 +229,10 @@ def test_shader_programs_are_compiled_on_the_first_frame_only(arm_rig):
 
 def test_plan_parts_render_the_same_frames_as_the_whole(arm_rig):
     """A worker's share of the plan (same camera) gives the whole render's frames."""
-    options = RenderOptions(size=SIZE, backend="osmesa", floor="none", animation="bend")
-    plan = plan_render(arm_rig, np.linspace(0, 1, 5), options)
-    whole = list(render_frames(arm_rig, plan))
-    second_half = list(render_frames(arm_rig, plan.part(slice(2, 5))))
+    poser, plan = plan_for(arm_rig, np.linspace(0, 1, 5), size=SIZE, backend="osmesa",
+                           floor="none", animation="bend")
+    whole = list(render_frames(poser, plan))
+    second_half = list(render_frames(poser, plan.part(slice(2, 5))))
     for a, b in zip(whole[2:], second_half):
         np.testing.assert_array_equal(a, b)
 
@@ -292,8 +296,11 @@ def test_antialiasing_brings_edges_nearer_their_true_coverage(cat_pictures):
 
 
 def test_unknown_antialiasing_is_refused():
-    with pytest.raises(SkincliError, match="unknown antialias 'ssaa'; choose from fxaa, msaa, off"):
-        RenderOptions(antialias="ssaa")
+    from skincli.render import Look
+    from skincli.requests import RenderRequest, RequestError
+
+    with pytest.raises(RequestError, match="--antialias: 'ssaa' is not one of fxaa, msaa, off"):
+        RenderRequest(look=Look(antialias="ssaa")).validate()
 
 
 def test_rig_without_mesh_needs_skeleton_mode(arm_rig):
@@ -502,7 +509,7 @@ def test_bones_run_from_head_to_tail_with_faces_pointing_out():
     heads = np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 1.0]])
     tails = np.array([[0.0, 2.0, 0.0], [1.0, 1.0, 3.0]])
     widths = np.array([0.2, 0.1])
-    positions, normals = render_module.bone_geometry(heads, tails, widths)
+    positions, normals = geometry.bone_geometry(heads, tails, widths)
     corners = positions.reshape(2, 8, 3, 3)
     for b in range(2):
         axis = (tails[b] - heads[b]) / np.linalg.norm(tails[b] - heads[b])
@@ -512,7 +519,7 @@ def test_bones_run_from_head_to_tail_with_faces_pointing_out():
         radial = corners[b].reshape(-1, 3) - heads[b] - np.outer(along, axis)
         assert np.linalg.norm(radial, axis=1).max() == pytest.approx(widths[b])
         centres = corners[b].mean(axis=1)
-        middle = heads[b] + render_module.RING_AT * (tails[b] - heads[b])
+        middle = heads[b] + geometry.RING_AT * (tails[b] - heads[b])
         face_normals = normals.reshape(2, 8, 3, 3)[b, :, 0]
         assert np.all(np.sum(face_normals * (centres - middle), axis=1) > 0)
         np.testing.assert_allclose(np.linalg.norm(face_normals, axis=1), 1.0)
@@ -522,7 +529,7 @@ def test_only_bones_out_of_deforming_joints_are_drawn():
     parents = np.array([-1, 0, 1, 2, 2])
     rest = np.array([[0, 0, 0], [0, 0, 0], [0, 1, 0], [0, 2, 0], [1, 2, 0]], float)
     deforming = np.array([False, False, True, True, False])
-    pairs, widths, spheres = render_module.skeleton_bones(parents, rest, 3.0, deforming)
+    pairs, widths, spheres = geometry.skeleton_bones(parents, rest, 3.0, deforming)
     # 0 -> 1 has no length; 1 -> 2 starts at a helper joint; 2 -> 3 and 2 -> 4 stay.
     assert pairs.tolist() == [[2, 3], [2, 4]]
     assert spheres.tolist() == [2, 3, 4]
@@ -531,24 +538,24 @@ def test_only_bones_out_of_deforming_joints_are_drawn():
 
 def test_ground_shadow_lies_under_low_points_along_the_slant():
     bounds = np.array([[-1.0, 0.0, -1.0], [1.0, 1.0, 1.0]])
-    grid = render_module.ShadowGrid.around(bounds, 3.0, slant=(0.5, 0.0))
-    near_floor = render_module.shadow_field(np.array([[0.0, 0.0, 0.0]]), grid)
+    grid = shadow.ShadowGrid.around(bounds, 3.0, slant=(0.5, 0.0))
+    near_floor = shadow.shadow_field(np.array([[0.0, 0.0, 0.0]]), grid)
     rows, cols = np.unravel_index(np.argmax(near_floor), grid.shape)
     x0, z0 = grid.origin
     assert x0 + (cols + 0.5) * grid.cell == pytest.approx(0.0, abs=grid.cell)
     assert z0 + (rows + 0.5) * grid.cell == pytest.approx(0.0, abs=grid.cell)
-    raised = render_module.shadow_field(np.array([[0.0, 0.6, 0.0]]), grid)
+    raised = shadow.shadow_field(np.array([[0.0, 0.6, 0.0]]), grid)
     rows, cols = np.unravel_index(np.argmax(raised), grid.shape)
     assert x0 + (cols + 0.5) * grid.cell == pytest.approx(0.3, abs=grid.cell)  # 0.6 * slant
     assert raised.max() < near_floor.max()  # higher casts fainter
-    above_reach = render_module.shadow_field(np.array([[0.0, grid.reach * 1.01, 0.0]]), grid)
+    above_reach = shadow.shadow_field(np.array([[0.0, grid.reach * 1.01, 0.0]]), grid)
     assert above_reach.max() == 0
 
 
 def test_surface_samples_lie_on_the_mesh_spread_by_area():
     vertices = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [10, 0, 0], [11, 0, 0], [10, 3, 0]], float)
     faces = np.array([[0, 1, 2], [3, 4, 5]])
-    indices, weights = render_module.surface_samples(vertices, faces, count=4000)
+    indices, weights = geometry.surface_samples(vertices, faces, count=4000)
     assert np.all(weights >= 0) and np.allclose(weights.sum(axis=1), 1)
     on_big = (indices == faces[1]).all(axis=1).mean()
     assert on_big == pytest.approx(0.75, abs=0.03)  # areas 0.5 and 1.5
@@ -559,14 +566,14 @@ def test_closed_outward_meshes_are_told_apart():
 
     sphere = trimesh.creation.icosphere(2)
     vertices, faces = np.asarray(sphere.vertices), np.asarray(sphere.faces)
-    assert render_module.is_closed_outward(vertices, faces)
-    assert not render_module.is_closed_outward(vertices, faces[:, ::-1])  # inside out
-    assert not render_module.is_closed_outward(vertices, faces[1:])  # a hole
+    assert geometry.is_closed_outward(vertices, faces)
+    assert not geometry.is_closed_outward(vertices, faces[:, ::-1])  # inside out
+    assert not geometry.is_closed_outward(vertices, faces[1:])  # a hole
     # Split at a seam (duplicated vertices) is still closed.
     split = np.concatenate([vertices, vertices[:1]])
     seam_faces = faces.copy()
     seam_faces[0][seam_faces[0] == 0] = len(vertices)
-    assert render_module.is_closed_outward(split, seam_faces)
+    assert geometry.is_closed_outward(split, seam_faces)
 
 
 def test_facing_shade_keeps_colours_facing_the_camera_exact():
@@ -595,13 +602,15 @@ def test_a_rig_without_mesh_renders_its_skeleton(shared, tmp_path, capsys):
 def test_renders_sharing_points_share_one_camera(arm_rig):
     """Side-by-side panels (say, two skinning methods) get one camera from the union of
     their clip points."""
-    from skincli.render import clip_points
+    from skincli.render import framing_points
 
     times = np.linspace(0, 1, 3)
-    lbs = RenderOptions(size=SIZE, backend="osmesa", animation="bend")
-    dqs = RenderOptions(size=SIZE, backend="osmesa", animation="bend", skinning="dqs")
-    points = np.concatenate([clip_points(arm_rig, times, lbs), clip_points(arm_rig, times, dqs)])
-    plans = [plan_render(arm_rig, times, o, points) for o in (lbs, dqs)]
+    posers = [plan_for(arm_rig, times, size=SIZE, backend="osmesa", animation="bend", skinning=m)[0]
+              for m in ("lbs", "dqs")]
+    lbs, _ = plan_for(arm_rig, times, size=SIZE, backend="osmesa", animation="bend")
+    look = render_module.Look(size=SIZE, backend="osmesa")
+    points = np.concatenate([framing_points(p, times, look, SIZE[0] / SIZE[1])[0] for p in posers])
+    plans = [plan_render(p, times, look, render_module.Style(), points=points) for p in posers]
     np.testing.assert_array_equal(plans[0].shot.poses, plans[1].shot.poses)
-    alone = plan_render(arm_rig, times, lbs)
+    alone = plan_render(posers[0], times, look, render_module.Style())
     assert plans[0].shot.distance >= alone.shot.distance - 1e-9

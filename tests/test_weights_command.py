@@ -75,7 +75,7 @@ def test_exactly_one_view_must_be_chosen(tmp_path, capsys):
 
 
 def test_dominant_colours_each_joint_region_and_draws_the_skeleton(tmp_path, capsys, arm_rig):
-    from skincli.render import dominant_colors
+    from skincli.views import dominant_colors
 
     colors = dominant_colors(arm_rig)
     strongest = arm_rig.skin.joints[np.take_along_axis(

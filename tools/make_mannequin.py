@@ -564,7 +564,8 @@ def build_mannequin() -> Rig:
     inverse_bind[:, :3, 3] = -bind
     skin = Skin(indices, weights, np.arange(J, dtype=np.int32), inverse_bind)
     clips = [idle_clip(skel, bind), tpose_clip(skel)]
-    return Rig(skel, clips, Mesh(vertices, faces, normals), skin, name="mannequin")
+    # Written as built (keys rounded); readers renormalize them on load.
+    return Rig(skel, clips, Mesh(vertices, faces, normals), skin, name="mannequin", checked=True)
 
 
 def main(argv=None) -> int:

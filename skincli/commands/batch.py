@@ -10,9 +10,13 @@ from .common import is_quiet
 
 
 def _parse_workers(ctx, param, value):
-    from ..parallel import available_cores, parse_jobs
+    from ..parallel import available_cores
+    from ..requests import parse_jobs
 
-    count = parse_jobs(ctx, param, value)
+    try:
+        count = parse_jobs(value)
+    except ValueError as error:
+        raise click.BadParameter(str(error)) from None
     return available_cores() if count == "auto" else count
 
 

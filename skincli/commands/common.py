@@ -1,20 +1,41 @@
-"""Options and steps shared by the commands: which rig, which clip, which frames,
-how to skin; loading with warnings shown once (or refused under --strict)."""
+"""Options shared by the commands, and their parsed values turned into the parts of a
+request (``skincli.requests``): which rig, which clip and times, how to skin, how the
+pictures look. The textual forms are parsed by ``requests.parse_*``, the one spelling
+the command line and job lists share."""
 
 from __future__ import annotations
 
 import functools
+from pathlib import Path
 
 import click
 
-from ..errors import SkincliError
+from .. import requests
+
+VIEW_NAMES = requests.VIEWS
+
+
+def _decorate(command, decorators):
+    return functools.reduce(lambda f, d: d(f), reversed(decorators), command)
+
+
+def _parsing(parse):
+    """A click callback from a ``requests.parse_*`` function (None passes through)."""
+    def callback(ctx, param, value):
+        if value is None:
+            return None
+        try:
+            return parse(value)
+        except ValueError as error:
+            raise click.BadParameter(str(error)) from None
+    return callback
 
 
 def rig_options(command):
     """RIG argument plus --mesh/--skeleton-file/--animation-file/--weights for native
     parts. The skeleton part is --skeleton-file in every command, because --skeleton
     means "draw the skeleton" where pictures are made."""
-    decorators = [
+    return _decorate(command, [
         click.argument("rig", required=False, type=click.Path(dir_okay=True)),
         click.option("--mesh", type=click.Path(exists=True, dir_okay=False),
                      help="Native rig part: the OBJ mesh."),
@@ -25,69 +46,124 @@ def rig_options(command):
                      help="Native rig part: a .anim file (repeatable)."),
         click.option("--weights", type=click.Path(exists=True, dir_okay=False),
                      help="Native rig part: the .weights skin."),
-    ]
-    return functools.reduce(lambda f, d: d(f), reversed(decorators), command)
+    ])
 
 
 def clip_options(command):
     """--animation, --frames, --fps, --speed, --interp, --loop."""
-    decorators = [
+    return _decorate(command, [
         click.option("-a", "--animation", default="0", show_default=True,
-                     help="Clip name or index."),
+                     help="Clip name or index (a name matches ignoring case when one clip does)."),
         click.option("--frames", help="Key frames: START:STOP (resampled at --fps), "
                      "START:STOP:STEP, N or N,M,... Default: the whole clip."),
         click.option("--fps", type=float, help="Output frames per second (default: the clip's key rate)."),
         click.option("--speed", type=float, default=1.0, show_default=True, help="Playback speed factor."),
-        click.option("--interp", type=click.Choice(["linear", "step"]),
+        click.option("--interp", type=click.Choice(requests.INTERPOLATIONS),
                      help="Force an interpolation (default: each channel's own)."),
         click.option("--loop", is_flag=True, help="Wrap times past the end; a whole clip "
                      "drops its closing key so the output loops."),
-    ]
-    return functools.reduce(lambda f, d: d(f), reversed(decorators), command)
+    ])
 
 
 def skinning_options(command):
-    decorators = [
-        click.option("--skinning", type=click.Choice(["lbs", "dqs", "cor"]), default="lbs",
+    return _decorate(command, [
+        click.option("--skinning", type=click.Choice(requests.SKINNING), default="lbs",
                      show_default=True, help="Skinning method."),
-        click.option("--max-influences", type=click.IntRange(min=1),
-                     help="Keep each vertex's K strongest influences (renormalized)."),
-    ]
-    return functools.reduce(lambda f, d: d(f), reversed(decorators), command)
+        max_influences_option,
+    ])
 
 
-def load_rig(ctx: click.Context, rig, mesh=None, skeleton=None, animation_files=(), weights=None):
-    """Load the rig named on the command line; print its warnings once, or stop on them
-    under --strict."""
-    from .. import load
-
-    loaded = load(rig, mesh=mesh, skeleton=skeleton, animations=list(animation_files),
-                  weights=weights)
-    report_findings(ctx, loaded.findings)
-    return loaded
+def max_influences_option(command):
+    return click.option("--max-influences", type=click.IntRange(min=1),
+                        help="Keep each vertex's K strongest influences (renormalized).")(command)
 
 
-def report_findings(ctx: click.Context, findings) -> None:
+def look_options(command):
+    """--size, --camera, --azimuth, --elevation, --distance, --orbit, --background,
+    --floor, --backend, --antialias."""
+    return _decorate(command, [
+        click.option("--size", default="640x480", show_default=True, metavar="WxH",
+                     callback=_parsing(requests.parse_size), help="Picture size in pixels."),
+        click.option("--camera", "view_name", type=click.Choice(VIEW_NAMES), default="three-quarter",
+                     show_default=True, help="Named view (the character faces +Z, Y is up)."),
+        click.option("--azimuth", type=float, metavar="DEG",
+                     help="Degrees around the vertical from the front (90: the left side)."),
+        click.option("--elevation", type=float, metavar="DEG", help="Degrees above the horizon."),
+        click.option("--distance", type=float, metavar="D",
+                     help="Camera distance in the rig's units (default: fit the whole clip)."),
+        click.option("--orbit", is_flag=True, help="Turn the camera once around the rig over the clip."),
+        click.option("--background", default="#eceef0", show_default=True, metavar="COLOR",
+                     callback=_parsing(requests.parse_color), help="Colour name or #rrggbb."),
+        click.option("--floor", type=click.Choice(requests.FLOORS), default="shadow",
+                     show_default=True,
+                     help="A soft ground shadow, a grid floor with the shadow, or nothing."),
+        click.option("--backend", type=click.Choice(requests.BACKENDS), default="auto",
+                     show_default=True, help="OpenGL: EGL on a GPU, OSMesa (software) otherwise."),
+        click.option("--antialias", metavar="[fxaa|msaa|off]", default="fxaa", show_default=True,
+                     callback=_parsing(requests.parse_antialias),
+                     help="Smooth edges. fxaa: a filter over each picture (about 4 ms at "
+                     "640x480); msaa: 4x multisampling, the most exact (in software about 2x "
+                     "the render time for the cat, 3x for dense meshes); off."),
+    ])
+
+
+def jobs_option(command):
+    """--jobs N|auto (default auto: see the help text and ``parallel.choose_jobs``)."""
+    return click.option(
+        "-j", "--jobs", default="auto", show_default=True, metavar="N|auto",
+        callback=_parsing(requests.parse_jobs),
+        help="Worker processes, each with its own OpenGL context; frames are written in "
+        "order. auto: one per core, or 1 when the work is too short to gain from more "
+        "(starting workers costs about a second).")(command)
+
+
+# ---------------------------------------------------------------- parsed values -> parts
+
+
+def rig_source(params: dict) -> requests.RigSource:
+    return requests.RigSource(params.get("rig"), params.get("mesh"), params.get("skeleton"),
+                              tuple(params.get("animation_files") or ()), params.get("weights"))
+
+
+def timing(params: dict) -> requests.Timing:
+    return requests.Timing(str(params.get("animation", "0")), params.get("frames"),
+                           params.get("fps"), params.get("speed", 1.0), params.get("interp"),
+                           bool(params.get("loop")))
+
+
+def skinning(params: dict) -> requests.Skinning:
+    return requests.Skinning(params.get("skinning", "lbs"), params.get("max_influences"))
+
+
+def look(params: dict) -> requests.Look:
+    return requests.Look(params["size"], params["view_name"], params.get("azimuth"),
+                         params.get("elevation"), params.get("distance"), bool(params.get("orbit")),
+                         params["background"], params["floor"], params["backend"],
+                         params["antialias"])
+
+
+def default_output(rig, suffix: str) -> str:
+    """``<rig name><suffix>`` in the current folder; the bundled rig is the cat."""
+    name = "cat" if rig is None else Path(str(rig).rstrip("/")).stem or "render"
+    return name + suffix
+
+
+def context_of(ctx: click.Context):
+    """The pipeline's Context from the global options (--quiet, --strict)."""
+    from ..run import Context
+
     options = ctx.find_root().obj or {}
-    warnings = [f for f in findings if f.severity == "warning"]
-    if options.get("strict") and warnings:
-        first = warnings[0]
-        raise SkincliError(f"{first.message} [{first.code}] (--strict)", first.file, first.place,
-                           first.code)
-    if not options.get("quiet"):
-        for finding in warnings:
-            click.echo(f"skincli: warning: {finding.line()} [{finding.code}]", err=True)
+    return Context(bool(options.get("quiet")), bool(options.get("strict")))
 
 
-def requested_times(rig, animation, frames, fps, speed, loop):
-    """(clip, times in seconds) for the clip options; bad specs are usage errors."""
-    from ..timeline import output_times
+def run_request(ctx: click.Context, function, request) -> None:
+    """Run a request; a value no request may hold is a usage error naming its option."""
+    from ..requests import RequestError
 
-    clip = rig.clip(animation)
     try:
-        return clip, output_times(clip, frames, fps, speed, loop)
-    except ValueError as error:
-        raise click.BadParameter(str(error)) from None
+        function(request, context_of(ctx))
+    except RequestError as error:
+        raise click.BadParameter(error.detail, param_hint=error.option) from None
 
 
 def is_quiet(ctx: click.Context) -> bool:

@@ -6,7 +6,7 @@ import json
 
 import click
 
-from .common import load_rig, report_findings, rig_options
+from .common import context_of, rig_options
 
 SUBJECTS = ("skeleton", "animation", "mesh", "weights")
 
@@ -31,7 +31,11 @@ def inspect_command(ctx, subject, rig, mesh, skeleton, animation_files, weights,
         subject, rig = None, subject  # `skincli inspect path/to/rig`
     if check:
         return _check(ctx, rig, mesh, skeleton, animation_files, weights, as_json)
-    loaded = load_rig(ctx, rig, mesh, skeleton, animation_files, weights)
+    from ..requests import RigSource
+    from ..run import load_rig
+
+    source = RigSource(rig, mesh, skeleton, tuple(animation_files), weights)
+    loaded = load_rig(source, context_of(ctx))
     subjects = [subject] if subject else list(SUBJECTS)
     reports = {name: diagnose.REPORTS[name](loaded) for name in subjects}
     if as_json:
@@ -60,7 +64,7 @@ def _check(ctx, rig, mesh, skeleton, animation_files, weights, as_json):
         raise
     _print_findings(loaded.source, loaded.findings, as_json)
     if (ctx.find_root().obj or {}).get("strict"):
-        report_findings(ctx, loaded.findings)  # raises on the first warning
+        context_of(ctx).report(loaded.findings)  # raises on the first warning
 
 
 def _print_findings(source, findings, as_json):
@@ -128,3 +132,4 @@ def _weights_text(report):
 
 TEXT = {"skeleton": _skeleton_text, "animation": _animation_text, "mesh": _mesh_text,
         "weights": _weights_text}
+

@@ -27,6 +27,7 @@ from ..errors import SkincliError
 from .backend import choose_backend, import_pyrender
 from .camera import Shot
 from .fxaa import fxaa
+from .look import BACKGROUND, BONE_COLOR
 from .geometry import (bone_faces, bone_geometry, is_closed_outward, joint_geometry, surface_samples,
                        unit_sphere)
 from .shadow import SHADOW_STRENGTH, ShadowGrid, floor_texture, grid_step, shadow_field
@@ -34,10 +35,8 @@ from .shadow import SHADOW_STRENGTH, ShadowGrid, floor_texture, grid_step, shado
 # 4x multisampling for --antialias msaa.
 MSAA_SAMPLES = 4
 
-BACKGROUND = (0.925, 0.93, 0.94)
 # sRGB colours of what skincli draws itself.
 SKIN_COLOR = (0.76, 0.75, 0.73)
-BONE_COLOR = (0.22, 0.56, 1.0)
 JOINT_COLOR = (0.95, 0.97, 1.0)
 # Where the key light comes from, in camera space (x right, y up, z towards the viewer).
 KEY_LIGHT = (-0.5, 0.75, 0.45)

@@ -14,6 +14,8 @@ targets) and is then called per chunk of frames with bone matrices
 
 from __future__ import annotations
 
+import numpy as np
+
 from ..model import Mesh, Pose, Skin
 from ..pose import skinning_matrices
 from .deformer import METHODS, Deformer
@@ -26,5 +28,6 @@ def deform(mesh: Mesh, skin: Skin, pose: Pose, method: str = "lbs",
            max_influences: int | None = None, with_normals: bool = True, morph_weights=None):
     """Skin ``mesh`` with ``skin`` in ``pose`` by ``method``: positions (..., V, 3) and
     normals (..., V, 3) or None. For many calls on one mesh, keep a ``Deformer``."""
-    deformer = Deformer(mesh, skin, method, max_influences)
+    frames = int(np.prod(np.shape(pose.matrices)[:-3], dtype=np.int64))
+    deformer = Deformer(mesh, skin, method, max_influences, frames)
     return deformer(skinning_matrices(pose, skin), morph_weights, with_normals)

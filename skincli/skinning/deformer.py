@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import cache
+from .. import cache, kernels
 from ..errors import SkincliError
 from ..model import Mesh, Skin
 from ..products import matmul, norm
@@ -32,20 +32,30 @@ class Deformer:
     """``deformer(bone_matrices, morph_weights=None, normals=True)`` ->
     (positions (..., V, 3), normals (..., V, 3) or None) for bone_matrices
     (..., B, 4, 4) (``pose.skinning_matrices``) and, for a mesh with morph targets,
-    morph_weights (..., M) (None: the targets' defaults)."""
+    morph_weights (..., M) (None: the targets' defaults).
+
+    frames: how many frames the deformer will skin in all. It decides once whether LBS
+    runs compiled (numba's import repays itself above a few thousand vertex-frames), so
+    every chunk of a render takes the same path whatever its length, and a frame's
+    bytes never depend on how the frames were split into chunks or worker parts."""
 
     def __init__(self, mesh: Mesh, skin: Skin, method: str = "lbs",
-                 max_influences: int | None = None):
+                 max_influences: int | None = None, frames: int = 1):
         if method not in METHODS:
             raise SkincliError(f"unknown skinning method {method!r}; choose from {', '.join(METHODS)}")
         self.mesh, self.skin, self.method = mesh, skin, method
+        self.compiled = kernels.worth_compiling(mesh.vertex_count, frames)
         self.indices, self.weights = limit_influences(skin.indices, skin.weights, max_influences)
+        # The kernel's arrays, made once: the smallest index type for the bones, contiguous.
+        self.kernel_indices = kernels.compact_influences(self.indices, self.weights,
+                                                         skin.bone_count, np.float64)[0]
         self.centers = centers_of_rotation(mesh, self.indices, self.weights) if method == "cor" else None
 
     def __call__(self, bone_matrices, morph_weights=None, normals: bool = True):
         mesh = self.mesh
         with_normals = mesh.normals if normals else None
-        positions, skinned_normals = self._skin(mesh.vertices, with_normals, self.indices,
+        indices = self.kernel_indices if self.method == "lbs" else self.indices
+        positions, skinned_normals = self._skin(mesh.vertices, with_normals, indices,
                                                 self.weights, bone_matrices, self.centers)
         morphs = mesh.morphs
         if morphs is None or morphs.count == 0:
@@ -66,8 +76,9 @@ class Deformer:
 
     def _skin(self, vertices, normals, indices, weights, bone_matrices, centers, compiled=True):
         if self.method == "lbs":
-            blend = linear_blend if compiled else linear_blend_numpy
-            return blend(vertices, normals, indices, weights, bone_matrices)
+            if not compiled:
+                return linear_blend_numpy(vertices, normals, indices, weights, bone_matrices)
+            return linear_blend(vertices, normals, indices, weights, bone_matrices, self.compiled)
         if self.method == "dqs":
             return dual_quaternion_blend(vertices, normals, indices, weights, bone_matrices)
         return cor.center_of_rotation_skin(vertices, normals, centers, indices, weights,

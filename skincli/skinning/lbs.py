@@ -27,7 +27,7 @@ def limit_influences(indices: np.ndarray, weights: np.ndarray, max_influences: i
     if max_influences is None or max_influences >= indices.shape[1]:
         return indices, weights
     if max_influences < 1:
-        raise SkincliError(f"--max-influences must be at least 1, got {max_influences}")
+        raise SkincliError(f"max_influences must be at least 1, got {max_influences}")
     order = np.argsort(-weights, axis=1, kind="stable")[:, :max_influences]
     kept_indices = np.take_along_axis(indices, order, axis=1)
     kept_weights = np.take_along_axis(weights, order, axis=1)
@@ -55,12 +55,15 @@ def blend_matrices(indices: np.ndarray, weights: np.ndarray, bone_matrices: np.n
     return blended
 
 
-def linear_blend(vertices, normals, indices, weights, bone_matrices):
+def linear_blend(vertices, normals, indices, weights, bone_matrices, compiled: bool | None = None):
     """Linear blend skinning of vertices (V, 3) and normals (V, 3) or None with
     bone_matrices (..., B, 4, 4). Returns positions (..., V, 3), normals or None.
-    Runs the compiled kernel (float64) when numba is installed and the work is large
-    enough to repay importing it, else ``linear_blend_numpy``."""
-    if kernels.worthwhile(vertices, bone_matrices) and kernels.available() and \
+    Runs the compiled kernel (float64) when numba is installed and ``compiled`` says so
+    (None: when this call's work is large enough to repay importing numba), else
+    ``linear_blend_numpy``; the two agree to rounding."""
+    if compiled is None:
+        compiled = kernels.worthwhile(vertices, bone_matrices)
+    if compiled and kernels.available() and \
             kernels.accepts(vertices, normals, indices, weights, bone_matrices):
         try:
             return kernels.linear_blend(np.asarray(vertices, np.float64), normals, indices,

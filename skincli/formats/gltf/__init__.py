@@ -64,7 +64,7 @@ def read_gltf(path) -> Rig:
     doc = _Document(path, root, binary, findings)
     try:
         with validate.keep_warnings(findings):
-            return validate.check_rig(_build_rig(doc), findings)
+            return _build_rig(doc)
     except (KeyError, TypeError, ValueError, IndexError, AttributeError, OverflowError) as error:
         # A last net for structure no explicit check foresaw: still one line, never a trace.
         raise SkincliError(f"malformed glTF ({type(error).__name__}: {error})", path,
@@ -74,11 +74,15 @@ def read_gltf(path) -> Rig:
 def _build_rig(doc: _Document) -> Rig:
     doc.check_asset()
     scene = _scene_graph(doc)
+    if not scene.order:
+        raise doc.error("SKELETON_EMPTY", "has no joints (no nodes in its scene)")
     skeleton = _skeleton(doc, scene)
     clips = [_clip(doc, scene, skeleton, a) for a in range(len(doc.array("animations")))]
     _unique_clip_names(clips)
     mesh, skin = _mesh_and_skin(doc, scene)
-    return Rig(skeleton, clips, mesh, skin, doc.path.stem, str(doc.path), doc.findings.items)
+    # Every accessor, node and sampler was validated while decoding.
+    return Rig(skeleton, clips, mesh, skin, doc.path.stem, str(doc.path), doc.findings.items,
+               checked=True)
 
 
 def write_glb(rig: Rig, path) -> None:

@@ -22,7 +22,7 @@ import numpy as np
 
 from ... import quat, validate
 from ...model import CUBICSPLINE, LINEAR, STEP, Clip, Skeleton
-from ...sample import hermite_slope, key_interval
+from ...sample import hermite, hermite_slope, key_interval
 from .constants import INTERPOLATIONS, MAX_CLIP_VALUES, NORMALIZED_QUANTUM, PATHS
 from .document import _Document
 from .scene import _SceneGraph, _unit_quaternions
@@ -202,10 +202,7 @@ def _resample(times, values, mode, union, is_rotation, tangents):
     span = (times[index + 1] - times[index])[:, None]
     m0, m1 = tangents[1][index], tangents[0][index + 1]  # per second
     uu = u[:, None]
-    # Not sample.hermite: that one cubes u as u * u * u, which rounds differently from
-    # numpy's u**3, and the values read from a file must stay the bits they have been.
-    curve = ((2 * uu**3 - 3 * uu**2 + 1) * a + (uu**3 - 2 * uu**2 + uu) * (m0 * span)
-             + (-2 * uu**3 + 3 * uu**2) * b + (uu**3 - uu**2) * (m1 * span))
+    curve = hermite(a, m0, b, m1, uu, span)
     slope = hermite_slope(a, m0, b, m1, uu, span)
     return curve, _union_key_tangents(times, union, held, tangents, slope)
 

@@ -1,0 +1,63 @@
+"""How pictures look, as plain data: ``Look`` (size, camera, background, floor, OpenGL
+backend, antialiasing) and ``Style`` (what is drawn beyond the posed mesh: colours,
+lighting, the skeleton, legends). A render request carries a Look; the pipeline builds
+the Style of each view (``skincli.views``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+BACKGROUND = (0.925, 0.93, 0.94)
+BONE_COLOR = (0.22, 0.56, 1.0)
+VIEWS = ("three-quarter", "front", "side", "top")
+FLOORS = ("shadow", "grid", "none")
+BACKENDS = ("auto", "osmesa", "egl")
+# fxaa: a filter over each read-back picture that blends across edges (fxaa.py); msaa: 4x
+# multisampling, the most exact and in software GL about twice as slow; off: aliased edges.
+ANTIALIAS = ("fxaa", "msaa", "off")
+
+
+@dataclass(frozen=True)
+class Look:
+    """size (W, H) pixels; the camera: a named view (``camera.VIEWS``), optional azimuth
+    and elevation in degrees and distance in the rig's units (None: fitted), a turntable
+    (orbit); background sRGB floats; floor shadow, grid or none; backend auto, osmesa or
+    egl; antialias fxaa, msaa or off."""
+
+    size: tuple[int, int] = (640, 480)
+    camera: str = "three-quarter"
+    azimuth: float | None = None
+    elevation: float | None = None
+    distance: float | None = None
+    orbit: bool = False
+    background: tuple[float, float, float] = BACKGROUND
+    floor: str = "shadow"
+    backend: str = "auto"
+    antialias: str = "fxaa"
+
+    def view(self):
+        from .camera import View
+
+        return View.named(self.camera, self.azimuth, self.elevation, self.distance, self.orbit)
+
+
+@dataclass(frozen=True, eq=False)
+class Style:
+    """What a picture shows beyond the posed mesh. skeleton: bones drawn over the mesh
+    (always, without a mesh). vertex_colors: None (the materials), (V, 3|4) floats in
+    [0, 1], or a picklable callable of (positions (C, V, 3), normals (C, V, 3)) returning
+    (C, V, 3|4) for colours that change per frame. lit False draws colours exactly;
+    facing_shade then darkens surfaces turned away from the camera (0: none).
+    overlays: legends (colormap.Overlay) laid over every frame, reserve_right the
+    pixels kept free for them at the right."""
+
+    skeleton: bool = False
+    vertex_colors: np.ndarray | Callable | None = None
+    lit: bool = True
+    facing_shade: float = 0.0
+    overlays: tuple = ()
+    reserve_right: int = 0
+    bone_color: tuple[float, float, float] = BONE_COLOR

@@ -1,0 +1,350 @@
+"""The pipeline: a request in, files out. Each command builds a request
+(``skincli.requests``) and calls one function here; ``skincli batch`` calls the same
+steps on its workers. Nothing here knows click.
+
+    load (formats) -> times (timeline) -> plan (render.plan: posing, camera)
+      -> frames (frames.Poser: sample, pose, skin) -> draw (render.draw) -> write (write)
+
+``Context`` carries what the user asked of messages (``--quiet``, ``--strict``): the
+rig's warnings are printed once, or stop the run under ``--strict``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import SkincliError
+from .frames import Poser, Posing
+from .progress import Progress, note
+from .requests import CompareRequest, ExportRequest, RenderRequest, RequestError, Timing, WeightsRequest
+
+# The turntable of a rig without clips: this long at the output rate.
+ORBIT_SECONDS = 4.0
+DEFAULT_RATE = 30.0
+# Each method's panel title in ``compare``, and a short one for narrow panels.
+METHOD_LABELS = {"lbs": ("LBS (linear blend)", "LBS"), "dqs": ("DQS (dual quaternion)", "DQS"),
+                 "cor": ("CoR (centers of rotation)", "CoR")}
+
+
+@dataclass(frozen=True)
+class Context:
+    quiet: bool = False
+    strict: bool = False
+
+    def note(self, message: str) -> None:
+        note(message, self.quiet)
+
+    def report(self, findings) -> None:
+        """The input's warnings, one line each, or the first as the error under strict."""
+        warnings = [f for f in findings if f.severity == "warning"]
+        if self.strict and warnings:
+            first = warnings[0]
+            raise SkincliError(f"{first.message} [{first.code}] (--strict)", first.file,
+                               first.place, first.code)
+        for finding in warnings:
+            self.note(f"skincli: warning: {finding.line()} [{finding.code}]")
+
+
+def load_rig(source, context: Context):
+    """The rig of a RigSource, its warnings reported."""
+    rig = source.load()
+    context.report(rig.findings)
+    return rig
+
+
+# ---------------------------------------------------------------- which times
+
+
+@dataclass(frozen=True)
+class Times:
+    """The clip (None: the default pose), the times in seconds and the output rate."""
+
+    clip: object
+    times: np.ndarray
+    rate: float
+
+    @property
+    def animation(self):
+        return None if self.clip is None else self.clip.name
+
+
+def requested_times(rig, timing: Timing, orbit: bool = False, still: bool = False) -> Times:
+    """The times a request asks of ``rig``. A rig without clips shows its default pose:
+    one frame, or a turntable of ORBIT_SECONDS; ``--frames`` then has nothing to count.
+    still: one frame of the default pose even with clips (``--mode bind``, ``weights``
+    without ``--frames``), unless frames are named or the camera orbits."""
+    from .timeline import output_times
+
+    if still and timing.frames is None and not orbit:
+        return Times(None, np.zeros(1), timing.fps or DEFAULT_RATE)
+    if not rig.animations:
+        if timing.frames is not None:
+            raise RequestError("--frames", "the rig has no animations; it shows its default "
+                               "pose (leave --frames out)")
+        rate = timing.fps or DEFAULT_RATE
+        count = round(ORBIT_SECONDS * rate) if orbit else 1
+        return Times(None, np.zeros(count), rate)
+    clip = rig.clip(timing.animation)
+    try:
+        times = output_times(clip, timing.frames, timing.fps, timing.speed, timing.loop)
+    except ValueError as error:
+        raise RequestError("--frames", str(error)) from None
+    return Times(clip, times, timing.fps or clip.fps)
+
+
+def posing_of(times: Times, timing: Timing, skinning, bind: bool = False,
+              mesh: bool = True) -> Posing:
+    return Posing(times.animation, timing.interpolation, timing.loop, skinning.method,
+                  skinning.max_influences, bind, mesh)
+
+
+# ---------------------------------------------------------------- writing frames
+
+
+def check_output(output: str) -> None:
+    """Refuse an unusable output (name, folder, ffmpeg) before anything is loaded or
+    rendered. One .png's frame count is checked once the frames are known."""
+    from .write import check_writable
+
+    check_writable(output, 1 if str(output).lower().endswith(".png") else 2)
+
+
+def write_frames(images, output: str, rate: float, count: int, context: Context, what: str = ""):
+    """Stream ``count`` pictures into ``output`` with a progress bar; say where they went."""
+    from .write import open_writer
+
+    writer = open_writer(output, rate, count)  # bad output names fail before rendering
+    progress = Progress(count, "frames", context.quiet or count < 2)
+    size = None
+    with writer, contextlib.closing(iter(images)) as frames:
+        for image in frames:
+            writer.write(image)
+            size = image.shape[1], image.shape[0]
+            progress.advance()
+    progress.close()
+    target = getattr(writer, "first_file", None)
+    where = output if target is None else f"{writer.folder}/ ({count} files, {target.name} ...)"
+    width, height = size
+    context.note(f"wrote {where}: {count} frame{'s' * (count != 1)}, {what or f'{width}x{height}'}"
+                 + (f", {rate:g} fps" if count > 1 else ""))
+
+
+# ---------------------------------------------------------------- render and weights
+
+
+@dataclass
+class Setup:
+    """A render or weights request made ready to plan: the poser (rig, clip, deformer),
+    the times and output rate, the style of its view."""
+
+    poser: Poser
+    times: Times
+    style: object
+
+    def plan(self, look, keep: bool = True):
+        from .render import plan_render
+
+        return plan_render(self.poser, self.times.times, look, self.style, keep=keep)
+
+
+def render_setup(request: RenderRequest, rig, context: Context) -> Setup:
+    from .views import render_style
+
+    mode = request.mode
+    if rig.mesh is None and mode == "skin":
+        context.note("skincli: note: the rig has no mesh; drawing its skeleton (--mode skeleton)")
+        mode = "skeleton"
+    times = requested_times(rig, request.timing, request.look.orbit, still=mode == "bind")
+    posing = posing_of(times, request.timing, request.skinning, bind=mode == "bind",
+                       mesh=mode != "skeleton")
+    style = render_style(rig, mode, request.skeleton, request.skinning.max_influences,
+                         request.look.size, request.look.background)
+    return Setup(Poser(rig, posing, len(times.times)), times, style)
+
+
+def weights_setup(request: WeightsRequest, rig, context: Context) -> Setup:
+    """The bind pose as one picture unless ``--frames`` (or ``--orbit``) asks for more."""
+    from .views import weights_style
+
+    still = request.timing.frames is None
+    times = requested_times(rig, request.timing, request.look.orbit, still=still)
+    posing = posing_of(times, request.timing, request.skinning, bind=still)
+    style = weights_style(rig, request.view, request.bone, request.skinning.max_influences,
+                          request.look.size, request.look.background, request.skeleton, request.flat)
+    return Setup(Poser(rig, posing, len(times.times)), times, style)
+
+
+SETUPS = {RenderRequest: render_setup, WeightsRequest: weights_setup}
+
+
+def render(request: RenderRequest, context: Context = Context()) -> None:
+    """``skincli render``: see RenderRequest."""
+    from .parallel import frames_in_order, prepare_render_workers, render_jobs
+
+    request.validate()
+    check_output(request.output)
+    if request.jobs != "auto" and request.jobs > 1:
+        prepare_render_workers(request.look.backend)  # loads while the rig is read
+    setup = render_setup(request, load_rig(request.rig, context), context)
+    count = len(setup.times.times)
+    workers = render_jobs(request.jobs, setup.poser, count, request.look.size, setup.style)
+    if workers > 1:
+        prepare_render_workers(request.look.backend)
+    plan = setup.plan(request.look, keep=workers == 1)
+    write_frames(frames_in_order(setup.poser, plan, workers), request.output, setup.times.rate,
+                 count, context)
+
+
+def weights(request: WeightsRequest, context: Context = Context()) -> None:
+    """``skincli weights``: see WeightsRequest."""
+    from .render import render_frames
+
+    request.validate()
+    check_output(request.output)
+    setup = weights_setup(request, load_rig(request.rig, context), context)
+    plan = setup.plan(request.look)
+    write_frames(render_frames(setup.poser, plan), request.output, setup.times.rate, len(plan),
+                 context)
+
+
+# ---------------------------------------------------------------- compare
+
+
+def compare(request: CompareRequest, context: Context = Context()) -> None:
+    """``skincli compare``: one camera for every method's frames, the panels drawn by
+    one GL context into grids."""
+    from .render import Look, framing_points, plan_render
+    from .render.compose import grid_template, label_height, scale_strip
+    from .render.plan import KEEP_BYTES
+    from .views import distortion_style
+
+    request.validate()
+    check_output(request.output)
+    rig = load_rig(request.rig, context)
+    if rig.mesh is None or rig.skin is None:
+        raise SkincliError("has no skinned mesh to compare skinning methods on", rig.source,
+                           code="NO_MESH")
+    times = requested_times(rig, request.timing, request.look.orbit)
+    size = request.look.size
+    look = Look(**{**request.look.__dict__, "size": (size[0], size[1] - label_height(size[1]))})
+    style = (distortion_style(rig, look.size, look.background, request.skeleton, with_bar=False)
+             if request.mode == "distortion" else _plain_style(request.skeleton))
+    posers = [Poser(rig, posing_of(times, request.timing, _skinning(m, request.max_influences)),
+                    len(times.times)) for m in request.methods]
+    # Framing skins the whole clip once per method: say so on long clips.
+    if len(times.times) >= 50:
+        context.note(f"skincli: framing {len(times.times)} frames x {len(posers)} methods")
+    fits = [framing_points(p, times.times, look, look.size[0] / look.size[1], keep=True,
+                           budget=KEEP_BYTES // len(posers)) for p in posers]
+    points = np.concatenate([points for points, _ in fits])
+    plans = [plan_render(p, times.times, look, style, points=points) for p in posers]
+    if all(kept is not None for _, kept in fits):
+        for plan, (_, kept) in zip(plans, fits):
+            plan.frames = kept
+    strip = None
+    if request.mode == "distortion":
+        from .distortion import TITLE, scale_labels
+
+        strip = scale_strip(size[1], look.background, TITLE, scale_labels())
+    template = grid_template([METHOD_LABELS[m] for m in request.methods], size, look.background, strip)
+    height, width = template.shape[:2]
+    panels = f"{len(posers)} panels of {size[0]}x{size[1]} ({width}x{height})"
+    write_frames(_panel_grids(posers, plans, template, size), request.output, times.rate,
+                 len(times.times), context, panels)
+
+
+def _panel_grids(posers, plans, template, size):
+    from .render import render_frames, renderer_for
+    from .render.compose import grids
+
+    with contextlib.ExitStack() as stack:
+        renderer = stack.enter_context(renderer_for(posers[0], plans[0]))
+        streams = [stack.enter_context(contextlib.closing(render_frames(p, plan, renderer)))
+                   for p, plan in zip(posers, plans)]
+        yield from grids(template, size, zip(*streams))
+
+
+def _plain_style(skeleton: bool):
+    from .render import Style
+
+    return Style(skeleton=skeleton)
+
+
+def _skinning(method: str, max_influences):
+    from .requests import Skinning
+
+    return Skinning(method, max_influences)
+
+
+# ---------------------------------------------------------------- export
+
+
+def export(request: ExportRequest, context: Context = Context()) -> list[Path]:
+    """``skincli export``: see ExportRequest. -> the files written."""
+    from . import export as files
+    from .files import check_writable, made_folders
+
+    request.validate()
+    kind = files.output_format(request.output)
+    check_writable(files.output_paths(request.output, 1))  # before loading anything
+    rig = load_rig(request.rig, context)
+    if kind == ".glb":
+        if request.times is not None or request.timing.frames is not None:
+            context.note("skincli: note: a .glb holds every clip whole; --times/--frames are ignored")
+        paths = files.output_paths(request.output, 1)
+        with made_folders([paths[0].parent]):
+            files.write_glb_file(rig, paths[0])
+        context.note(f"wrote {paths[0]}")
+        return paths
+    times = export_times(rig, request)
+    posing = posing_of(times, request.timing, request.skinning, mesh=rig.mesh is not None)
+    paths = files.output_paths(request.output, len(times.times))
+    check_writable(paths)
+    _write_export(rig, posing, times, kind, paths, request, context)
+    shown = str(paths[0]) if len(paths) == 1 else f"{len(paths)} files, {paths[0]} .. {paths[-1]}"
+    context.note(f"wrote {shown}")
+    return paths
+
+
+def export_times(rig, request: ExportRequest) -> Times:
+    """Explicit ``--times`` (seconds on the clip's axis), or the timing's frames."""
+    if request.times is None:
+        return requested_times(rig, request.timing)
+    if not rig.animations:
+        raise RequestError("--times", "the rig has no animations; it shows its default pose "
+                           "(leave --times out)")
+    clip = rig.clip(request.timing.animation)  # an unknown clip is reported before writing
+    return Times(clip, np.array(request.times, dtype=np.float64), request.timing.fps or clip.fps)
+
+
+# Fewer frames than this finish too fast for a progress line to be worth printing.
+PROGRESS_FROM_FRAMES = 20
+
+
+def _write_export(rig, posing, times: Times, kind: str, paths, request, context) -> None:
+    from . import export as files
+    from .files import made_folders
+    from .parallel import export_in_order, export_jobs
+
+    count = len(times.times)
+    progress = Progress(count, "frames", context.quiet or count < PROGRESS_FROM_FRAMES)
+    workers = export_jobs(request.jobs, files.vertex_count(rig), kind, count)
+    poser = Poser(rig, posing, count)
+    try:
+        with made_folders({p.parent for p in paths}):
+            if kind == ".npz":
+                chunks = (poser.chunks(times.times, normals=False) if workers == 1
+                          else export_in_order(rig, posing, times.times, workers))
+                files.write_npz(paths[0], rig, times.times, chunks,
+                                times.animation or "default pose", request.skinning.method,
+                                progress.advance)
+            else:
+                contents = (files.frame_file_bytes(poser, times.times, paths) if workers == 1
+                            else export_in_order(rig, posing, times.times, workers, paths))
+                files.write_frame_files(paths, contents, progress.advance)
+    finally:
+        progress.close()  # ends a redrawn line, so an error message starts a line of its own
