@@ -1,7 +1,7 @@
 """skincli: forward kinematics, skinning and offscreen rendering of rigged characters.
 
     import skincli
-    rig = skincli.load("assets/cat")        # rig folder, .glb/.gltf or .bvh
+    rig = skincli.load("assets/cat")        # rig folder, .glb/.gltf, .bvh or .fbx
     pose = rig.sample(0.5, animation=0)     # global joint transforms at t = 0.5 s
     vertices = rig.deform(pose)             # (V, 3) skinned positions
 

@@ -59,7 +59,8 @@ def cli(ctx, debug, quiet, strict):
     """Render, inspect and export skeletal animation.
 
     With no RIG argument the commands use the bundled cat (assets/cat). A RIG is a
-    native rig folder, a glTF 2.0 file (.glb/.gltf) or a BVH file.
+    native rig folder, a glTF 2.0 file (.glb/.gltf), a BVH file or an FBX file (.fbx,
+    with the extra skincli[fbx]).
     """
     from .progress import set_quiet
 

@@ -93,5 +93,12 @@ def weights_report(rig: Rig) -> dict:
                                             enumerate(np.bincount(dominant, minlength=len(names))) if n}}
 
 
-REPORTS = {"skeleton": skeleton_report, "animation": animation_report, "mesh": mesh_report,
-           "weights": weights_report}
+def file_report(rig: Rig) -> dict:
+    """What the file declares about itself (Rig.metadata: format, creator, unit, axes,
+    frame rate, ...); empty for formats that declare nothing. Coordinates are never
+    converted, so this says what the numbers mean."""
+    return dict(rig.metadata)
+
+
+REPORTS = {"file": file_report, "skeleton": skeleton_report, "animation": animation_report,
+           "mesh": mesh_report, "weights": weights_report}

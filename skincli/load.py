@@ -1,8 +1,10 @@
 """Loading: any supported file or folder -> a :class:`~skincli.rig.Rig`.
 
 The reader is chosen by what the path is: a folder is a native rig, ``.glb``/``.gltf``
-is glTF 2.0, ``.bvh`` is motion capture. Readers convert their format's conventions into
-skincli's (``skincli.conventions``) and nothing after them knows the format.
+is glTF 2.0, ``.bvh`` is motion capture, ``.fbx`` is FBX (the optional extra
+``skincli[fbx]``; its reader imports ufbx only when an FBX file is read). Readers
+convert their format's conventions into skincli's (``skincli.conventions``) and
+nothing after them knows the format.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from .errors import SkincliError
 if TYPE_CHECKING:  # the rig model imports numpy; `import skincli` stays light
     from .rig import Rig
 
-READERS = {".glb": "gltf", ".gltf": "gltf", ".bvh": "bvh"}
+READERS = {".glb": "gltf", ".gltf": "gltf", ".bvh": "bvh", ".fbx": "fbx"}
 
 
 def default_rig_path() -> Path:
@@ -26,7 +28,7 @@ def default_rig_path() -> Path:
 
 
 def load(path=None, **files) -> Rig:
-    """Load a rig. ``path`` is a rig folder, a .glb/.gltf or a .bvh file (None: the
+    """Load a rig. ``path`` is a rig folder, a .glb/.gltf, .bvh or .fbx file (None: the
     bundled cat). Native parts can be named one by one with ``mesh=``, ``skeleton=``,
     ``animations=[...]`` and ``weights=``."""
     from .formats import native
@@ -47,5 +49,9 @@ def load(path=None, **files) -> Rig:
         from .formats.bvh import read_bvh
 
         return read_bvh(path)
-    raise SkincliError(f"unknown file type {path.suffix!r}: give a rig folder, .glb, .gltf "
-                       "or .bvh", path, code="FILE_WRONG_FORMAT")
+    if reader == "fbx":
+        from .formats.fbx import read_fbx
+
+        return read_fbx(path)
+    raise SkincliError(f"unknown file type {path.suffix!r}: give a rig folder, .glb, .gltf, "
+                       ".bvh or .fbx", path, code="FILE_WRONG_FORMAT")

@@ -1,4 +1,6 @@
-"""``skincli inspect [skeleton|animation|mesh|weights] [RIG]``: what a rig holds."""
+"""``skincli inspect [file|skeleton|animation|mesh|weights] [RIG]``: what a rig holds.
+The file section (what the file declares: format, unit, axes) is shown only for rigs
+whose format declares something (FBX)."""
 
 from __future__ import annotations
 
@@ -8,17 +10,18 @@ import click
 
 from .common import load_rig, report_findings, rig_options
 
-SUBJECTS = ("skeleton", "animation", "mesh", "weights")
+SUBJECTS = ("file", "skeleton", "animation", "mesh", "weights")
 
 
 @click.command("inspect")
-@click.argument("subject", required=False, metavar="[skeleton|animation|mesh|weights]")
+@click.argument("subject", required=False, metavar="[file|skeleton|animation|mesh|weights]")
 @rig_options
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of text.")
 @click.option("--check", is_flag=True, help="List every finding about the input (with --json as JSON).")
 @click.pass_context
 def inspect_command(ctx, subject, rig, mesh, skeleton, animation_files, weights, as_json, check):
-    """Show a rig's skeleton tree, clips, mesh and weight statistics (all by default).
+    """Show a rig's skeleton tree, clips, mesh and weight statistics (all by default),
+    and what the file declares (unit, axes) when it declares anything.
 
     RIG defaults to the bundled cat.
     """
@@ -32,7 +35,7 @@ def inspect_command(ctx, subject, rig, mesh, skeleton, animation_files, weights,
     if check:
         return _check(ctx, rig, mesh, skeleton, animation_files, weights, as_json)
     loaded = load_rig(ctx, rig, mesh, skeleton, animation_files, weights)
-    subjects = [subject] if subject else list(SUBJECTS)
+    subjects = [subject] if subject else [s for s in SUBJECTS if s != "file" or loaded.metadata]
     reports = {name: diagnose.REPORTS[name](loaded) for name in subjects}
     if as_json:
         body = reports[subject] if subject else {"rig": loaded.name, "source": loaded.source, **reports}
@@ -72,6 +75,28 @@ def _print_findings(source, findings, as_json):
     else:
         for f in findings:
             click.echo(f"{f.severity}: {f.line()} [{f.code}]")
+
+
+_FILE_LABELS = {"format": "format", "creator": "creator", "application": "application",
+                "unit": "unit", "unit_scale_factor": "UnitScaleFactor", "up": "up axis",
+                "front": "front axis", "right": "right axis", "fps": "frame rate (fps)",
+                "curve_samples_per_key_interval": "curve samples per key interval"}
+
+
+def _file_text(report):
+    if not report:
+        yield "file: declares no units or axes"
+        return
+    yield "file:"
+    for key, label in _FILE_LABELS.items():
+        if key in report:
+            yield f"  {label}: {report[key]:g}" if isinstance(report[key], float) else \
+                f"  {label}: {report[key]}"
+    if "unit_meters" in report:
+        yield f"  coordinates: as in the file ({report['unit_meters']:g} m per unit, not converted)"
+    if report.get("empty_animation_stacks"):
+        yield ("  animation stacks without keys (not clips): "
+               + ", ".join(report["empty_animation_stacks"]))
 
 
 def _skeleton_text(report):
@@ -126,5 +151,5 @@ def _weights_text(report):
     yield "  vertices per joint: " + ", ".join(f"{k} {v}" for k, v in report["vertices_per_joint"].items())
 
 
-TEXT = {"skeleton": _skeleton_text, "animation": _animation_text, "mesh": _mesh_text,
+TEXT = {"file": _file_text, "skeleton": _skeleton_text, "animation": _animation_text, "mesh": _mesh_text,
         "weights": _weights_text}
