@@ -31,6 +31,29 @@ DEFAULTS = {
     "key_values": "*2 {\n\t\t\ta: 0,90\n\t\t}",
     "tip_bone_connection": 'C: "OO",301,502',
     "unit_scale": "1",
+    "texture_objects": "",
+    "texture_connections": "",
+}
+
+# A diffuse texture on the red material, its file named relative to the FBX (the
+# absolute path is the author's machine's, as in real files).
+TEXTURE_FIELDS = {
+    "texture_objects": """	Texture: 700, "Texture::checker", "" {
+		Type: "TextureVideoClip"
+		Version: 202
+		TextureName: "Texture::checker"
+		FileName: "C:/Users/someone/textures/checker.png"
+		RelativeFilename: "checker.png"
+	}
+	Video: 710, "Video::checker", "Clip" {
+		Type: "Clip"
+		FileName: "C:/Users/someone/textures/checker.png"
+		RelativeFilename: "checker.png"
+	}
+""",
+    "texture_connections": """	C: "OO",710,700
+	C: "OP",700,400,"DiffuseColor"
+""",
 }
 
 
@@ -165,7 +188,7 @@ Objects:  {{
 			a: {UP_ONE}
 		}}
 	}}
-	AnimationStack: 600, "AnimStack::turn", "" {{
+{f["texture_objects"]}	AnimationStack: 600, "AnimStack::turn", "" {{
 		Properties70:  {{
 			P: "LocalStart", "KTime", "Time", "",0
 			P: "LocalStop", "KTime", "Time", "",{KTIME_PER_SECOND}
@@ -215,7 +238,7 @@ Connections:  {{
 	C: "OO",602,601
 	C: "OP",602,301,"Lcl Rotation"
 	C: "OP",603,602,"d|Z"
-}}
+{f["texture_connections"]}}}
 """
 
 

@@ -19,7 +19,7 @@ import pytest
 import skincli
 from skincli.errors import SkincliError
 from tests.conftest import ARM, ROOT, SHARED
-from tests.fbx_ascii import TRIANGLE, TRIANGLE_NODE_TRANSLATION, write_fbx
+from tests.fbx_ascii import TEXTURE_FIELDS, TRIANGLE, TRIANGLE_NODE_TRANSLATION, write_fbx
 
 FBX = SHARED / "fixtures" / "fbx"
 FLAIR = FBX / "Flair.fbx"
@@ -291,6 +291,21 @@ def test_small_file_skins_and_animates_as_computed_by_hand(small):
     assert rig.mesh.groups[0].base_color == (1.0, 0.0, 0.0, 1.0)
     np.testing.assert_allclose(rig.mesh.uv[:4], [(0, 0), (1, 0), (1, 1), (0, 1)])
     assert rig.metadata["format"] == "FBX 7.4 ASCII" and rig.findings == []
+
+
+def test_diffuse_texture_found_beside_the_file(tmp_path):
+    import imageio.v3 as iio
+
+    image = np.array([[[255, 0, 0], [0, 255, 0]], [[0, 0, 255], [255, 255, 255]]], np.uint8)
+    iio.imwrite(tmp_path / "checker.png", image)
+    rig = skincli.load(write_fbx(tmp_path / "textured.fbx", **TEXTURE_FIELDS))
+    group = rig.mesh.groups[0]
+    np.testing.assert_array_equal(group.texture, image)  # top row first, as decoded
+    assert group.base_color == (1.0, 0.0, 0.0, 1.0) and rig.findings == []
+    (tmp_path / "checker.png").unlink()
+    missing = skincli.load(tmp_path / "textured.fbx")
+    assert missing.mesh.groups[0].texture is None
+    assert [f.code for f in missing.findings] == ["IMAGE_UNREADABLE"]
 
 
 def test_weights_off_one_are_normalized_with_a_warning(tmp_path):

@@ -1,22 +1,23 @@
 """FBX animation stacks -> skincli Clips that reproduce ufbx's evaluation of the curves.
 
 FBX animates Euler angles (and translations, scales) with cubic curves; Mixamo's have
-auto tangents, so between keys the motion is not a slerp of the keys. A Clip's keys
-are interpolated by slerp (LINEAR), so the reader stores ufbx's own evaluation of each
-node's local transform (pre/post rotation, pivots, rotation order and inherit type
-resolved by ufbx) at dense times: every key time of every curve, plus
-``SAMPLES_PER_FRAME - 1`` evenly spaced times inside each frame (ufbx's baker, aligned
-to the file's frame rate). Between two dense samples the slerp stays within
-``SAMPLES_PER_FRAME``'s measured error of the curves (tests/test_fbx.py; README):
-with 8 samples per frame Flair.fbx's skinned vertices are within ~2e-5 of its
-bounding-box diagonal of ufbx's cubic evaluation at any time, and exact on keys.
+auto tangents, so between keys the motion is not a slerp of the keys (Blender's FBX
+importer keeps only the keys, and is up to 4.5e-3 of the bounding-box diagonal away
+from the curves on Flair.fbx). A Clip's keys are interpolated by slerp (LINEAR), so the
+reader stores ufbx's own evaluation of each animated node's local transform (pre/post
+rotation, pivots, rotation order and inherit type resolved by ufbx) at every key of its
+curves and at ``SAMPLES_PER_INTERVAL - 1`` evenly spaced times inside each key interval
+(extract.py). Slerp between samples h apart deviates from the curve by O(h^2): on
+Flair.fbx, over 400 random times, the skinned vertices' largest error against ufbx is
+5.8e-3 of the diagonal with the keys alone, 8.4e-4 with 4 samples per interval, 2.4e-4
+with 8, 6.0e-5 with 16 (the value used) and 1.6e-5 with 32; on keys it is exact.
 
 All nodes' samples are merged onto one time axis (the Clip's), each node's track
 resampled there by slerp / lerp, which leaves its interpolated path unchanged.
 ``Clip.fps`` stays the file's frame rate, so frame k is still the file's frame k.
 
-Very long stacks get fewer samples per frame (down to 1, the keys alone) so that a
-clip stays within MAX_KEY_JOINTS keys x joints; a warning says so.
+A stack with so many key intervals that its evaluation would pass MAX_EVALUATIONS gets
+fewer samples per interval (down to the keys alone), with a warning.
 """
 
 from __future__ import annotations

@@ -186,10 +186,22 @@ def read_scene(path: Path, extract: Callable, options: dict | None = None):
     finally:
         if access is not None:
             access.release()
-        scene.free()
+        _free(scene)
         del scene
         if collecting:
             gc.enable()
+
+
+_UNFREED: list = []  # scenes the binding refused to free: kept, never collected (crash)
+
+
+def _free(scene) -> None:
+    """scene.free(); should the binding refuse (it does while a buffer it exported is
+    alive), the scene is kept for good rather than left to the collector."""
+    try:
+        scene.free()
+    except Exception:
+        _UNFREED.append(scene)
 
 
 def _load(ufbx, path: Path, options: dict):
