@@ -319,14 +319,24 @@ def _stack(ufbx, a, stack, nodes: list, samples_per_interval) -> StackRecord:
         times = found.sample_times(record.begin, record.end, record.samples_per_interval)
         if kind == "node":
             node = nodes[element]
-            rows = [ufbx.evaluate_transform(anim, node, t) for t in times.tolist()]
-            record.translation[element] = Track(times, np.array([r.translation for r in rows]))
-            record.rotation[element] = Track(times, np.array([r.rotation for r in rows]))
-            record.scale[element] = Track(times, np.array([r.scale for r in rows]))
+            rows = np.array([[*r.translation, *r.rotation, *r.scale] for r in
+                             (ufbx.evaluate_transform(anim, node, t) for t in times.tolist())])
+            record.translation[element] = _track(times, rows[:, 0:3])
+            record.rotation[element] = _track(times, rows[:, 3:7])
+            record.scale[element] = _track(times, rows[:, 7:10])
         else:
             weights = [ufbx.evaluate_blend_weight(anim, found.element, t) for t in times.tolist()]
             record.morph_weights[element] = Track(times, np.array(weights, float)[:, None])
     return record
+
+
+def _track(times: np.ndarray, values: np.ndarray) -> Track:
+    """A channel's samples; one sample when they are all the same (a bone whose
+    rotation is keyed keeps its translation), so the clip copies it instead of
+    interpolating."""
+    if len(values) and np.all(values == values[:1]):
+        return Track(times[:1], values[:1])
+    return Track(times, values)
 
 
 class _Keys:
