@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .timeline import output_rate
+
 from .model import INTERPOLATION_NAMES
 from .rig import Rig
 
@@ -40,7 +42,8 @@ def animation_report(rig: Rig) -> dict:
         modes = sorted({_MODE_NAMES[int(m)] for m in np.unique(clip.interpolation)})
         moving = clip.animated_joints()
         clips.append({"index": index, "name": clip.name, "frames": clip.frame_count,
-                      "fps": round(float(clip.fps), 6), "start": clip.start,
+                      "fps": round(float(clip.fps), 6),
+                      "output_fps": round(float(output_rate(clip.fps)), 6), "start": clip.start,
                       "duration": round(clip.duration, 6), "interpolation": modes,
                       "animated_joints": [rig.skeleton.names[j] for j in moving]})
     return {"clip_count": len(clips), "clips": clips}

@@ -76,19 +76,21 @@ class RigSource:
 class Timing:
     """Which clip and which of its times: ``animation`` (name or index), ``frames`` (a
     spec in the clip's key frames, ``timeline.parse_frames``; None: the whole clip),
-    ``fps`` (output rate; None: the clip's), ``speed``, ``interpolation`` (None: each
+    ``fps`` (output rate: a number, "key" for the clip's key rate, None for
+    ``timeline.output_rate``'s choice), ``speed``, ``interpolation`` (None: each
     channel's own), ``loop``."""
 
     animation: str = "0"
     frames: str | None = None
-    fps: float | None = None
+    fps: float | str | None = None
     speed: float = 1.0
     interpolation: str | None = None
     loop: bool = False
 
     def validate(self) -> None:
-        if self.fps is not None and not self.fps > 0:
-            raise RequestError("--fps", "must be positive")
+        if self.fps is not None and self.fps != "key" and not (
+                isinstance(self.fps, (int, float)) and self.fps > 0):
+            raise RequestError("--fps", "must be a positive number or key")
         if not self.speed > 0:
             raise RequestError("--speed", "must be positive")
         if self.interpolation not in (None, *INTERPOLATIONS):
@@ -283,6 +285,19 @@ def parse_antialias(text: str) -> str:
     return value
 
 
+def parse_fps(text) -> float | str:
+    """A positive number of frames per second, or 'key' (the clip's key rate)."""
+    if str(text).strip().lower() == "key":
+        return "key"
+    try:
+        rate = float(text)
+    except ValueError:
+        raise ValueError(f"{text!r}: expected frames per second or key") from None
+    if not rate > 0:
+        raise ValueError(f"{text!r}: must be positive")
+    return rate
+
+
 def parse_jobs(text) -> int | str:
     """'auto' or a positive whole number of processes."""
     if text is None or str(text).strip().lower() == "auto":
@@ -298,4 +313,4 @@ def parse_jobs(text) -> int | str:
 
 __all__ = ["RigSource", "Timing", "Look", "Skinning", "validate_look", "RenderRequest", "WeightsRequest",
            "CompareRequest", "ExportRequest", "RequestError", "REQUESTS", "replace",
-           "parse_size", "parse_color", "parse_antialias", "parse_jobs"]
+           "parse_size", "parse_color", "parse_antialias", "parse_fps", "parse_jobs"]

@@ -72,28 +72,36 @@ class Times:
         return None if self.clip is None else self.clip.name
 
 
-def requested_times(rig, timing: Timing, orbit: bool = False, still: bool = False) -> Times:
+def requested_times(rig, timing: Timing, orbit: bool = False, still: bool = False,
+                    gif: bool = False) -> Times:
     """The times a request asks of ``rig``. A rig without clips shows its default pose:
     one frame, or a turntable of ORBIT_SECONDS; ``--frames`` then has nothing to count.
     still: one frame of the default pose even with clips (``--mode bind``, ``weights``
-    without ``--frames``), unless frames are named or the camera orbits."""
-    from .timeline import output_times
+    without ``--frames``), unless frames are named or the camera orbits. The output rate
+    follows ``timeline.output_rate`` (gif: the output is a GIF)."""
+    from .timeline import output_rate, output_times
 
+    fixed = None if timing.fps in (None, "key") else float(timing.fps)
     if still and timing.frames is None and not orbit:
-        return Times(None, np.zeros(1), timing.fps or DEFAULT_RATE)
+        return Times(None, np.zeros(1), fixed or DEFAULT_RATE)
     if not rig.animations:
         if timing.frames is not None:
             raise RequestError("--frames", "the rig has no animations; it shows its default "
                                "pose (leave --frames out)")
-        rate = timing.fps or DEFAULT_RATE
+        rate = fixed or DEFAULT_RATE
         count = round(ORBIT_SECONDS * rate) if orbit else 1
         return Times(None, np.zeros(count), rate)
     clip = rig.clip(timing.animation)
+    rate = output_rate(clip.fps, timing.fps, gif)
     try:
-        times = output_times(clip, timing.frames, timing.fps, timing.speed, timing.loop)
+        times = output_times(clip, timing.frames, rate, timing.speed, timing.loop)
     except ValueError as error:
         raise RequestError("--frames", str(error)) from None
-    return Times(clip, times, timing.fps or clip.fps)
+    return Times(clip, times, rate)
+
+
+def is_gif(output) -> bool:
+    return str(output).lower().endswith(".gif")
 
 
 def posing_of(times: Times, timing: Timing, skinning, bind: bool = False,
@@ -130,7 +138,7 @@ def write_frames(images, output: str, rate: float, count: int, context: Context,
     where = output if target is None else f"{writer.folder}/ ({count} files, {target.name} ...)"
     width, height = size
     context.note(f"wrote {where}: {count} frame{'s' * (count != 1)}, {what or f'{width}x{height}'}"
-                 + (f", {rate:g} fps" if count > 1 else ""))
+                 + (f", {rate:.4g} fps" if count > 1 else ""))
 
 
 # ---------------------------------------------------------------- render and weights
@@ -158,7 +166,8 @@ def render_setup(request: RenderRequest, rig, context: Context) -> Setup:
     if rig.mesh is None and mode == "skin":
         context.note("skincli: note: the rig has no mesh; drawing its skeleton (--mode skeleton)")
         mode = "skeleton"
-    times = requested_times(rig, request.timing, request.look.orbit, still=mode == "bind")
+    times = requested_times(rig, request.timing, request.look.orbit, still=mode == "bind",
+                            gif=is_gif(request.output))
     posing = posing_of(times, request.timing, request.skinning, bind=mode == "bind",
                        mesh=mode != "skeleton")
     style = render_style(rig, mode, request.skeleton, request.skinning.max_influences,
@@ -171,7 +180,8 @@ def weights_setup(request: WeightsRequest, rig, context: Context) -> Setup:
     from .views import weights_style
 
     still = request.timing.frames is None
-    times = requested_times(rig, request.timing, request.look.orbit, still=still)
+    times = requested_times(rig, request.timing, request.look.orbit, still=still,
+                            gif=is_gif(request.output))
     posing = posing_of(times, request.timing, request.skinning, bind=still)
     style = weights_style(rig, request.view, request.bone, request.skinning.max_influences,
                           request.look.size, request.look.background, request.skeleton, request.flat)
@@ -228,7 +238,7 @@ def compare(request: CompareRequest, context: Context = Context()) -> None:
     if rig.mesh is None or rig.skin is None:
         raise SkincliError("has no skinned mesh to compare skinning methods on", rig.source,
                            code="NO_MESH")
-    times = requested_times(rig, request.timing, request.look.orbit)
+    times = requested_times(rig, request.timing, request.look.orbit, gif=is_gif(request.output))
     size = request.look.size
     look = Look(**{**request.look.__dict__, "size": (size[0], size[1] - label_height(size[1]))})
     style = (distortion_style(rig, look.size, look.background, request.skeleton, with_bar=False)
@@ -318,7 +328,7 @@ def export_times(rig, request: ExportRequest) -> Times:
         raise RequestError("--times", "the rig has no animations; it shows its default pose "
                            "(leave --times out)")
     clip = rig.clip(request.timing.animation)  # an unknown clip is reported before writing
-    return Times(clip, np.array(request.times, dtype=np.float64), request.timing.fps or clip.fps)
+    return Times(clip, np.array(request.times, dtype=np.float64), clip.fps)
 
 
 # Fewer frames than this finish too fast for a progress line to be worth printing.

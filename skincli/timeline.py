@@ -43,23 +43,64 @@ def parse_frames(spec: str) -> tuple[list[float] | None, tuple[float, float] | N
     return frames, None
 
 
+# Key rates that are already a video's: kept as the output rate.
+VIDEO_RATES = (24.0, 60.0)
+# The output rate of clips keyed more sparsely (smooth curves with few keys).
+SPARSE_RATE = 30.0
+# The highest default output rate of densely keyed clips (mocap at 100-120 Hz); GIF
+# players cap the rate anyway, so a GIF gets at most GIF_RATE.
+DENSE_RATE = 60.0
+GIF_RATE = 30.0
+
+
+def output_rate(key_rate: float, requested: float | str | None = None, gif: bool = False) -> float:
+    """Output frames per second of playback for a clip keyed at ``key_rate``.
+
+    requested: a number (used as is), "key" (the key rate, every output frame a key), or
+    None: the key rate when it lies in a video range (VIDEO_RATES); SPARSE_RATE for clips
+    keyed more sparsely (the frames between keys are interpolated as the channels say);
+    for denser clips the key rate divided by the smallest whole number that brings it to
+    DENSE_RATE (GIF_RATE for a GIF) or below, so every output frame is still a key.
+    """
+    if requested == "key":
+        return float(key_rate)
+    if requested is not None:
+        return float(requested)
+    low, high = VIDEO_RATES
+    ceiling = GIF_RATE if gif else DENSE_RATE
+    # A file's frame time is often rounded (BVH's .0083333 is 120.0005 Hz): a hair over
+    # a limit counts as on it.
+    slack = 1 + 1e-4
+    if key_rate * slack < low:
+        return SPARSE_RATE
+    if key_rate <= min(high, ceiling) * slack:
+        return float(key_rate)
+    return float(key_rate) / np.ceil(key_rate / (ceiling * slack))
+
+
 def output_times(clip: Clip, frames: str | None = None, fps: float | None = None,
                  speed: float = 1.0, loop: bool = False) -> np.ndarray:
     """The clip times (seconds) of the frames to produce.
 
-    A range (the whole clip by default) is resampled at ``fps`` output frames per second
-    of playback (default: the clip's key rate), ``speed`` times faster. Looping a whole
-    clip leaves out its last key, which repeats the first, so the output loops cleanly.
+    A range (the whole clip by default, first key to last) is resampled at ``fps``
+    output frames per second of playback (see ``output_rate``; default: the clip's key
+    rate), ``speed`` times faster. Looping a whole clip leaves out its last key, which
+    repeats the first, so the output loops cleanly.
     """
     if speed <= 0:
         raise ValueError("speed must be positive")
     explicit, span = parse_frames(frames) if frames else (None, None)
     if explicit is not None:
         return frame_times(clip, np.array(explicit))
-    start, stop = span if span is not None else (0.0, (clip.frame_count - 1) if clip.frame_count else 0.0)
-    t0, t1 = frame_times(clip, np.array([start, stop]))
-    step = speed / (fps or clip.fps)
+    if span is None:
+        t0, t1 = clip.start, clip.start + clip.duration
+    else:
+        t0, t1 = frame_times(clip, np.array(span))
+    rate = fps or clip.fps
+    step = speed / rate
     count = int(np.floor((t1 - t0) / step + 1e-9)) + 1
     if loop and span is None and count > 1:
         count -= 1 if np.isclose(t0 + (count - 1) * step, t1) else 0
-    return t0 + step * np.arange(max(count, 1))
+    # (k * speed) / rate, not k * (speed / rate): at the key rate output frame k is then
+    # exactly key k (k / fps, as the clip's own times are), and a sampled key is the key.
+    return t0 + np.arange(max(count, 1)) * speed / rate

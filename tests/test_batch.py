@@ -414,9 +414,9 @@ def test_dask_needs_the_engine_option_for_a_scheduler(tmp_path, capsys):
 
 def test_report_for_a_rig_without_mesh_says_skeleton(tmp_path, shared):
     """A BVH renders its skeleton (render's own note is not printed under batch)."""
-    job_list = write_csv(tmp_path / "jobs.csv", {"bvh": (WALK, {"frames": "0:2", "output": "b.gif"})})
+    job_list = write_csv(tmp_path / "jobs.csv", {"bvh": (WALK, {"frames": "0:8", "output": "b.gif"})})
     assert run_batch(job_list, tmp_path / "out", "--workers", 1) == 0
-    assert report(tmp_path / "out")["jobs"][0]["frames"] == 3
+    assert report(tmp_path / "out")["jobs"][0]["frames"] == 3  # 8 keys at 120 Hz, a GIF at 30
     assert os.path.getsize(tmp_path / "out" / "b.gif") > 0
 
 

@@ -129,8 +129,16 @@ def test_frames_animate_the_weights(tmp_path, capsys):
                           *LOOK, "-o", out)
     assert status == 0, err
     frames = iio.imread(out, index=None)
-    assert len(frames) == 5
-    assert not np.array_equal(frames[0], frames[-1])
+    assert len(frames) == 31  # 1 s of the bend (keyed at 4 a second) at 30 fps
+    # The weights ride on the bending arm: every sampled frame differs from the one
+    # before, while the area in the map's top colour (vertices all elbow) stays the same
+    # size: the colours follow the vertices, they are not recomputed from the pose.
+    samples = frames[::6]
+    for a, b in zip(samples, samples[1:]):
+        assert not np.array_equal(a, b)
+    top = [(np.abs(f[..., :3].astype(int) - np.rint(colormap.VIRIDIS[-1] * 255)).max(axis=-1) < 40).sum()
+           for f in samples]
+    assert min(top) > 50 and max(top) < 1.5 * min(top), top
 
 
 def test_bind_pose_default_is_one_png(tmp_path, capsys, monkeypatch):

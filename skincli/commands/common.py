@@ -56,7 +56,11 @@ def clip_options(command):
                      help="Clip name or index (a name matches ignoring case when one clip does)."),
         click.option("--frames", help="Key frames: START:STOP (resampled at --fps), "
                      "START:STOP:STEP, N or N,M,... Default: the whole clip."),
-        click.option("--fps", type=float, help="Output frames per second (default: the clip's key rate)."),
+        click.option("--fps", metavar="FPS|key", callback=_parsing(requests.parse_fps),
+                     help="Output frames per second. key: the clip's key rate (every frame a "
+                     "key). Default: the key rate when it is 24-60; 30 for clips keyed more "
+                     "sparsely (interpolated between keys); for denser ones (mocap) the key "
+                     "rate divided down to 60 or less (30 for a .gif), every frame a key."),
         click.option("--speed", type=float, default=1.0, show_default=True, help="Playback speed factor."),
         click.option("--interp", type=click.Choice(requests.INTERPOLATIONS),
                      help="Force an interpolation (default: each channel's own)."),

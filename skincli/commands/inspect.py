@@ -118,11 +118,16 @@ def _skeleton_text(report):
 
 
 def _animation_text(report):
+    if not report["clip_count"]:
+        yield "animations: none (renders show the default pose: the joints' own transforms)"
+        return
     yield f"animations: {report['clip_count']}"
     for clip in report["clips"]:
         moving = clip["animated_joints"]
         shown = ", ".join(moving[:6]) + (f", ... ({len(moving)} in all)" if len(moving) > 6 else "")
-        yield (f"  [{clip['index']}] {clip['name']}: {clip['frames']} keys at {clip['fps']:g} fps, "
+        keys = f"{clip['frames']} key{'s' * (clip['frames'] != 1)}"
+        yield (f"  [{clip['index']}] {clip['name']}: {keys} at {clip['fps']:.4g} fps "
+               f"(rendered at {clip['output_fps']:.4g} fps), "
                f"{clip['duration']:.3f} s from t = {clip['start']:g}, {'/'.join(clip['interpolation'])}")
         yield f"      moving joints: {shown or 'none'}"
 
