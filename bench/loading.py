@@ -14,7 +14,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from bench import rigs
+from tests import rigs
 from bench.report import Row
 from bench.timing import measure, measure_command
 

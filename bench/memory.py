@@ -16,7 +16,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from bench import rigs
+from tests import rigs
 from bench.report import Row, placeholder
 from bench.startup import skincli_executable
 

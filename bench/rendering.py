@@ -19,7 +19,7 @@ import time
 
 import numpy as np
 
-from bench import rigs
+from tests import rigs
 from bench.report import Row, placeholder
 
 SIZE = (640, 480)

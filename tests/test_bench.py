@@ -11,7 +11,8 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))  # bench/ is not an installed package
 
-from bench import end_to_end, rigs  # noqa: E402
+from bench import end_to_end  # noqa: E402
+from tests import rigs  # noqa: E402
 from bench.report import Row  # noqa: E402
 
 

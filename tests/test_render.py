@@ -253,8 +253,15 @@ def test_bundled_cat_renders():
     if not CAT.is_dir():
         pytest.skip("assets/cat is not built")
     cat = skincli.load(CAT)
-    frames, _ = rendered(cat, cat.clip(0).times[:2], size=(96, 72))
-    assert foreground(frames[0]).mean() > 0.05
+    frames, _ = rendered(cat, cat.clip(0).times[[0, 6]], size=(96, 72))
+    for frame in frames:
+        mask = foreground(frame)
+        assert 0.05 < mask.mean() < 0.6
+        rows, cols = np.nonzero(mask)
+        # The camera fit keeps the whole cat in the picture, clear of every edge.
+        assert rows.min() >= 2 and cols.min() >= 2 and rows.max() <= 69 and cols.max() <= 93
+    moved = foreground(frames[0]) != foreground(frames[1])
+    assert moved.sum() > 20  # the walk moves the legs between these frames
 
 
 # ----------------------------------------------------------------------------------------
@@ -378,7 +385,11 @@ def test_progress_goes_to_stderr(tmp_path, capsys):
 def test_one_png_for_one_frame_and_a_clear_error_for_more(tmp_path, capsys):
     status, err = cli(capsys, "render", ARM, "--frames", "2", "--size", "64x48",
                       "--backend", "osmesa", "-o", tmp_path / "pose.png")
-    assert status == 0 and (tmp_path / "pose.png").exists()
+    assert status == 0, err
+    status, err = cli(capsys, "render", ARM, "--frames", "2", "--size", "64x48",
+                      "--backend", "osmesa", "-o", tmp_path / "seq" / "%02d.png")
+    assert status == 0, err
+    assert (tmp_path / "pose.png").read_bytes() == (tmp_path / "seq" / "00.png").read_bytes()
     status, err = cli(capsys, "render", ARM, "--size", "64x48", "--backend", "osmesa",
                       "-o", tmp_path / "all.png")
     assert status == 1 and "frames do not fit one .png" in err

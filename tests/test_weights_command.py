@@ -143,9 +143,15 @@ def test_frames_animate_the_weights(tmp_path, capsys):
 
 def test_bind_pose_default_is_one_png(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    status, err = weights(capsys, ARM, "--bone", "0", *LOOK)
+    status, err = weights(capsys, ARM, "--bone", "0", "--flat", *LOOK)
     assert status == 0, err
-    assert (tmp_path / "arm-weights.png").exists()
+    image = picture(tmp_path / "arm-weights.png")
+    assert image.shape[:2] == (120, 200)  # LOOK's size, one picture
+    # The shoulder's weight: full (the map's top) at the shoulder end, none along the rest
+    # of the arm; the colour bar at the right shows both ends of the map.
+    assert count_colour(image[:, :140], colormap.VIRIDIS[-1], tolerance=40) > 5
+    assert count_colour(image[:, :140], colormap.VIRIDIS[0]) > 100
+    assert count_colour(image[:, 150:], colormap.VIRIDIS[-1]) > 0
 
 
 @pytest.mark.parametrize("value, expected", [(0.0, 0), (1.0, 10), (0.5, 5)])

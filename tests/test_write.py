@@ -210,7 +210,10 @@ def test_no_frames_is_an_error_not_an_empty_file(tmp_path):
 
 def test_missing_folders_are_created(tmp_path):
     write_all(tmp_path / "deep" / "er" / "a.gif", frames(2))
-    assert (tmp_path / "deep" / "er" / "a.gif").exists()
+    from PIL import Image
+
+    with Image.open(tmp_path / "deep" / "er" / "a.gif") as gif:
+        assert gif.n_frames == 2
 
 
 @pytest.mark.parametrize("name", ["a.mp4", "a.gif", "seq/%04d.png", "one.png"])

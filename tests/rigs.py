@@ -1,5 +1,5 @@
-"""Rigs the benchmarks build themselves: the bundled cat, a dense two-joint mesh for
-rendering (300k triangles) and a 1M-vertex skinned grid for loading."""
+"""Rigs built in code for the tests and the benchmarks: the bundled cat, a dense two-joint
+mesh for rendering (300k triangles) and a 1M-vertex skinned grid for loading."""
 
 from __future__ import annotations
 
