@@ -218,6 +218,24 @@ def _kernels():
     return _compiled or None
 
 
+def numba_jit():
+    """A decorator compiling a kernel of another module (parallel, cached in skincli's
+    cache folder, IEEE arithmetic), or None without numba. Such a kernel loops with its
+    module's ``_prange``, set to numba.prange before it is compiled."""
+    if _kernels() is None:
+        return None
+    import numba
+
+    return numba.njit(parallel=True, cache=_use_skincli_cache(numba), nogil=True,
+                      error_model="numpy", fastmath=False)
+
+
+def run_compiled(kernel, *arguments):
+    """Call a kernel made with ``numba_jit``, one thread at a time (as ``_run``)."""
+    with _LOCK:
+        return kernel(*arguments)
+
+
 def _use_skincli_cache(numba) -> bool:
     """Point numba's on-disk cache at skincli's cache folder (``skincli.cache``), not
     the package's own ``__pycache__``, unless NUMBA_CACHE_DIR chooses a folder; False

@@ -88,3 +88,30 @@ def test_bilinear_sampling_matches_the_closed_form():
     rows, cols = np.array([0.25, 1.5, 2.9, -1.0, 9.0]), np.array([0.5, 3.25, 0.0, 2.0, 9.0])
     expected = 2 * np.clip(rows, 0, 3) + 3 * np.clip(cols, 0, 4)
     np.testing.assert_allclose(bilinear(values, rows, cols), expected)
+
+
+def test_the_compiled_filter_gives_the_same_bytes():
+    pytest.importorskip("numba", reason="the compiled filter needs numba (skincli[fast])")
+    from skincli.render.fxaa import fxaa_compiled
+
+    rng = np.random.default_rng(4)
+    pictures = [np.rint(half_plane(slope, 32 + shift - slope * 40)).astype(np.uint8)
+                for slope in (0.08, 0.3, -0.2, 3.5, -6.0, 1.0) for shift in (-0.4, 0.0, 0.3)]
+    pictures.append((rng.random((90, 130, 3)) * 255).astype(np.uint8))  # edges everywhere
+    pictures.append((rng.random((33, 47, 4)) * 255).astype(np.uint8))  # RGBA, odd sizes
+    pictures.append(np.full((20, 30, 3), 77, np.uint8))  # no edge at all
+    pictures.append((rng.random((2, 9, 3)) * 255).astype(np.uint8))  # the smallest filtered
+    for picture in pictures:
+        np.testing.assert_array_equal(fxaa_compiled(picture), fxaa(picture))
+
+
+def test_the_compiled_filter_gives_the_same_bytes_on_a_rendered_frame(arm_rig):
+    pytest.importorskip("numba", reason="the compiled filter needs numba (skincli[fast])")
+    from skincli.render import render_frames
+    from skincli.render.fxaa import fxaa_compiled
+    from tests.helpers import plan_for
+
+    poser, plan = plan_for(arm_rig, [0.0, 0.5], size=(200, 150), animation="bend",
+                           antialias="off", floor="grid", skeleton=True)
+    for frame in render_frames(poser, plan):
+        np.testing.assert_array_equal(fxaa_compiled(frame), fxaa(frame))

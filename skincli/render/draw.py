@@ -18,6 +18,7 @@ import numpy as np
 
 from ..frames import Poser
 from ..products import dot, norm
+from .fxaa import prefer_compiled
 from .geometry import skeleton_bones
 from .gl import KEY_LIGHT, Renderer
 from .plan import RenderPlan
@@ -30,6 +31,8 @@ def render_frames(poser: Poser, plan: RenderPlan, renderer: Renderer | None = No
     style = plan.style
     own = renderer is None
     renderer = renderer or renderer_for(poser, plan)
+    if plan.look.antialias == "fxaa" and len(plan) >= COMPILED_FXAA_FROM:
+        prefer_compiled()
     canvas = None
     if plan.render_size != plan.look.size:
         width, height = plan.look.size
@@ -57,6 +60,10 @@ def render_frames(poser: Poser, plan: RenderPlan, renderer: Renderer | None = No
     finally:
         if own:
             renderer.close()
+
+
+# Frames from which compiling FXAA (~0.4 s to load numba) repays itself.
+COMPILED_FXAA_FROM = 60
 
 
 def frame_colors(style, frames):

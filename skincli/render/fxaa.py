@@ -24,6 +24,8 @@ flipped the filter's tie-breaking comparisons between AVX2 and AVX-512 machines.
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 
 # Edges fainter than this, absolutely or relative to the brightest neighbour, are left
@@ -154,3 +156,192 @@ def blend_offsets(brightness, padded, rows, cols):
     offset = np.maximum(edge_offset, subpix_offset).astype(np.float32)
     across = (np.where(horizontal, side, 0), np.where(horizontal, 0, side))
     return across, offset
+
+
+# ---------------------------------------------------------------- the compiled filter
+#
+# The same filter as ``fxaa`` above, one pixel at a time in a compiled loop (numba):
+# about 1 ms for a 640x480 frame instead of 4-7 ms. Every operation is written in the
+# dtype numpy uses above (float32 luma and offsets, float64 bilinear sampling, float32
+# blend), in the same order, without fast-math, so the two give the same bytes; a test
+# compares them on synthetic pictures and rendered frames.
+
+_prange = range  # numba.prange once compiled (``_compiled``)
+_kernel = None
+
+
+def antialiased(image: np.ndarray) -> np.ndarray:
+    """``fxaa(image)``: compiled when numba is loaded in this process already (the
+    skinning of any mesh of a few thousand vertices loads it), else in numpy; the same
+    bytes either way. ``prefer_compiled`` loads it for long renders of small meshes."""
+    if _kernel is not None or "numba" in sys.modules:
+        result = fxaa_compiled(image)
+        if result is not None:
+            return result
+    return fxaa(image)
+
+
+def prefer_compiled() -> None:
+    """Compile (or load from the cache) the filter now: worth it for a render of more
+    than a few dozen frames, where it saves 3-10 ms a frame."""
+    _compiled()
+
+
+def fxaa_compiled(image: np.ndarray) -> np.ndarray | None:
+    """``fxaa(image)`` by the compiled loop; None when numba is unavailable."""
+    kernel = _compiled()
+    if kernel is None:
+        return None
+    image = np.ascontiguousarray(image)
+    if image.shape[0] < 2 or image.shape[1] < 2:
+        return image.copy()
+    out = image.copy()
+    brightness = np.empty(image.shape[:2], np.float32)
+    levels = np.empty(image.shape[:2], np.uint8)
+    from ..kernels import run_compiled
+
+    run_compiled(kernel, image, out, brightness, levels, EDGE_LEVELS,
+                 np.asarray(SEARCH_STEPS[1:], np.float32))
+    return out
+
+
+# The per-pixel helpers of the kernel, compiled inline into it.
+_HELPERS = ("_is_edge", "_level", "_luma_at", "_bilinear_at", "_search_end", "_along",
+            "_blend_pixel")
+
+
+def _compiled():
+    global _kernel, _prange
+    if _kernel is None:
+        from ..kernels import numba_jit
+
+        jit = numba_jit()
+        if jit is None:
+            _kernel = False
+        else:
+            import numba
+
+            _prange = numba.prange
+            for name in _HELPERS:
+                globals()[name] = numba.njit(inline="always", fastmath=False)(globals()[name])
+            _kernel = jit(_fxaa_kernel)
+    return _kernel or None
+
+
+def _fxaa_kernel(image, out, brightness, levels, edge_levels, steps):
+    height, width, channels = image.shape
+    scale = np.float32(255 * 1000)
+    for y in _prange(height):
+        for x in range(width):
+            total = (np.int32(image[y, x, 0]) * 299 + np.int32(image[y, x, 1]) * 587
+                     + np.int32(image[y, x, 2]) * 114)
+            luma_value = np.float32(total) / scale
+            brightness[y, x] = luma_value
+            levels[y, x] = np.uint8(np.rint(luma_value * np.float32(255)))
+    for row in _prange(height):
+        y = np.int64(row)  # prange's index is unsigned: y - 1 would become a float
+        inside = 0 < y < height - 1
+        for x in range(width):
+            if inside and 0 < x < width - 1:  # no clamping: the common case, made quick
+                centre = levels[y, x]
+                north, south = levels[y - 1, x], levels[y + 1, x]
+                west, east = levels[y, x - 1], levels[y, x + 1]
+                highest = max(max(max(max(north, south), west), east), centre)
+                lowest = min(min(min(min(north, south), west), east), centre)
+                edge = np.int64(highest) - np.int64(lowest) >= np.int64(edge_levels[highest])
+            else:
+                edge = _is_edge(levels, y, x, edge_levels)
+            if edge:
+                _blend_pixel(image, out, brightness, y, x, steps)
+
+
+def _level(levels, y, x):
+    """A pixel's luma in 1/255 steps, the picture's border repeated outside."""
+    y = min(max(y, 0), levels.shape[0] - 1)
+    x = min(max(x, 0), levels.shape[1] - 1)
+    return levels[y, x]
+
+
+def _is_edge(levels, y, x, edge_levels):
+    centre = _level(levels, y, x)
+    north, south = _level(levels, y - 1, x), _level(levels, y + 1, x)
+    west, east = _level(levels, y, x - 1), _level(levels, y, x + 1)
+    highest = max(max(max(max(north, south), west), east), centre)
+    lowest = min(min(min(min(north, south), west), east), centre)
+    return np.int64(highest) - np.int64(lowest) >= np.int64(edge_levels[highest])
+
+
+def _luma_at(brightness, y, x):
+    y = min(max(y, 0), brightness.shape[0] - 1)
+    x = min(max(x, 0), brightness.shape[1] - 1)
+    return brightness[y, x]
+
+
+def _bilinear_at(values, row, col):
+    """``bilinear`` for one float64 (row, col)."""
+    height, width = values.shape
+    row = min(max(row, 0.0), height - 1.0)
+    col = min(max(col, 0.0), width - 1.0)
+    row0 = min(int(row), height - 2)
+    col0 = min(int(col), width - 2)
+    fr, fc = row - row0, col - col0
+    top = values[row0, col0] * (1 - fc) + values[row0, col0 + 1] * fc
+    bottom = values[row0 + 1, col0] * (1 - fc) + values[row0 + 1, col0 + 1] * fc
+    return top * (1 - fr) + bottom * fr
+
+
+def _search_end(brightness, y, x, horizontal, half, local_average, gradient, direction, steps):
+    """(distance, luma difference) where the edge ends in ``direction`` (-1 or 1): the
+    first step is 1 pixel, then ``steps`` until the luma leaves the edge's."""
+    position = np.float32(direction)
+    end = _along(brightness, y, x, horizontal, half, position) - local_average
+    for s in range(steps.shape[0]):
+        if abs(end) >= gradient:
+            break
+        position = np.float32(position + np.float32(direction * steps[s]))
+        end = _along(brightness, y, x, horizontal, half, position) - local_average
+    return abs(position), end
+
+
+def _along(brightness, y, x, horizontal, half, position):
+    """The luma half a pixel across the edge, ``position`` pixels along it."""
+    if horizontal:
+        return _bilinear_at(brightness, y + half, x + np.float64(position))
+    return _bilinear_at(brightness, y + np.float64(position), x + half)
+
+
+def _blend_pixel(image, out, brightness, y, x, steps):
+    two, twelve = np.float32(2), np.float32(12)
+    m = _luma_at(brightness, y, x)
+    n, s = _luma_at(brightness, y - 1, x), _luma_at(brightness, y + 1, x)
+    w, e = _luma_at(brightness, y, x - 1), _luma_at(brightness, y, x + 1)
+    nw, ne = _luma_at(brightness, y - 1, x - 1), _luma_at(brightness, y - 1, x + 1)
+    sw, se = _luma_at(brightness, y + 1, x - 1), _luma_at(brightness, y + 1, x + 1)
+    value_range = max(m, n, s, w, e) - min(m, n, s, w, e)
+    horizontal = (abs(nw - two * w + sw) + two * abs(n - two * m + s) + abs(ne - two * e + se)
+                  >= abs(nw - two * n + ne) + two * abs(w - two * m + e) + abs(sw - two * s + se))
+    neighbourhood = (two * (n + s + w + e) + nw + ne + sw + se) / twelve
+    lone = min(max(abs(neighbourhood - m) / value_range, np.float32(0)), np.float32(1))
+    shaped = (np.float32(3) - two * lone) * lone * lone
+    subpix_offset = shaped * shaped * np.float32(SUBPIX)
+    before, after = (n, s) if horizontal else (w, e)
+    first = abs(before - m) >= abs(after - m)
+    side = -1 if first else 1
+    gradient = np.float32(0.25) * max(abs(before - m), abs(after - m))
+    local_average = np.float32(0.5) * ((before if first else after) + m)
+    half = 0.5 * side
+    distance_1, end_1 = _search_end(brightness, y, x, horizontal, half, local_average, gradient,
+                                    -1, steps)
+    distance_2, end_2 = _search_end(brightness, y, x, horizontal, half, local_average, gradient,
+                                    1, steps)
+    nearest = min(distance_1, distance_2)
+    centre_darker = m - local_average < 0
+    good = ((end_1 if distance_1 < distance_2 else end_2) < 0) != centre_darker
+    edge_offset = np.float32(0.5) - nearest / (distance_1 + distance_2) if good else np.float32(0)
+    offset = max(edge_offset, subpix_offset)
+    other_y = min(max(y + (side if horizontal else 0), 0), image.shape[0] - 1)
+    other_x = min(max(x + (0 if horizontal else side), 0), image.shape[1] - 1)
+    for c in range(image.shape[2]):
+        mine = np.float32(image[y, x, c])
+        theirs = np.float32(image[other_y, other_x, c])
+        out[y, x, c] = np.uint8(np.rint(mine + (theirs - mine) * offset))

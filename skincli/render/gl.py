@@ -26,7 +26,7 @@ import numpy as np
 from ..errors import SkincliError
 from .backend import choose_backend, import_pyrender
 from .camera import Shot
-from .fxaa import fxaa
+from .fxaa import antialiased
 from .look import BACKGROUND, BONE_COLOR
 from .geometry import (bone_faces, bone_geometry, is_closed_outward, joint_geometry, surface_samples,
                        unit_sphere)
@@ -212,7 +212,7 @@ class Renderer:
             if points is not None:
                 self._shadow["texture"].update(shadow_field(points, self._shadow["grid"]))
         color, _ = self._offscreen.render_offscreen(self.scene)
-        return fxaa(color) if self.antialias == "fxaa" else color
+        return antialiased(color) if self.antialias == "fxaa" else color
 
     def _update_skeleton(self, joints: np.ndarray) -> np.ndarray:
         """Move the bones and joint spheres; returns their vertices for the shadow."""
