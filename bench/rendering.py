@@ -1,7 +1,9 @@
 """Rendering cost at 640x480 over OSMesa: skincli's whole frame loop (sampling, skinning,
 floor shadow, draw, read-back: ``render_frames``) beside bare pyrender drawing the
 same skinned vertex arrays (sampling and skinning done beforehand, not timed), for the
-cat's walk and for a 300k-triangle mesh.
+cat's walk and for a 300k-triangle mesh; and the cat's frame with ``--annotations``
+(the face pass and the labels: depth, mask, parts, joints), with and without compressing
+each frame's archive (done in a thread beside the renderer in a real run).
 
 Bare pyrender is what a user would write: ``OffscreenRenderer.render`` of a scene with
 the same camera, ambient light and three directional lights, and a new
@@ -25,6 +27,7 @@ from bench.report import Row, placeholder
 SIZE = (640, 480)
 TARGET_RATIO = 1.2  # skincli within 1.2x of bare pyrender
 TARGET_SHARE = 5.0  # sampling + skinning under 5% of frame time
+TARGET_ANNOTATED = 1.5  # annotations add less than 50% to the default frame
 
 
 def plan_for(rig, frames: int, **settings):
@@ -52,6 +55,29 @@ def skincli_pass(rig, planned) -> float:
         start = time.perf_counter()
         for _ in render_frames(poser, plan, renderer):
             pass
+        return (time.perf_counter() - start) / len(plan)
+    finally:
+        renderer.close()
+
+
+def annotated_pass(rig, planned, archived: bool) -> float:
+    """Seconds per frame of ``render_annotated`` over the plan (archives compressed too
+    when ``archived``), after one warm-up draw."""
+    from skincli.annotations import Annotator, npz_bytes
+    from skincli.render import render_annotated, renderer_for
+    from skincli.requests import Annotations
+
+    poser, plan = planned
+    annotator = Annotator.for_plan(poser, plan, Annotations("unused"))
+    renderer = renderer_for(poser, plan, faces=True)
+    try:
+        renderer.set_camera(plan.shot.poses[0])
+        renderer.draw(rig.mesh.vertices, rig.mesh.normals)
+        renderer.draw_faces()
+        start = time.perf_counter()
+        for _, record in render_annotated(poser, plan, annotator, renderer):
+            if archived:
+                npz_bytes(record.arrays)
         return (time.perf_counter() - start) / len(plan)
     finally:
         renderer.close()
@@ -113,8 +139,9 @@ def geometry_pass(rig, planned) -> float:
     return (time.perf_counter() - start) / len(plan)
 
 
-def measure_rig(rig, frames: int, runs: int) -> dict[str, list[float]]:
-    """ms/frame samples of every configuration, passes interleaved."""
+def measure_rig(rig, frames: int, runs: int, annotated: bool = False) -> dict[str, list[float]]:
+    """ms/frame samples of every configuration, passes interleaved; annotated: with the
+    annotations' two as well."""
     default = plan_for(rig, frames)
     plain = plan_for(rig, frames, antialias="off")
     multisampled = plan_for(rig, frames, antialias="msaa")
@@ -127,6 +154,9 @@ def measure_rig(rig, frames: int, runs: int) -> dict[str, list[float]]:
         "bare-msaa": lambda: bare_pass(rig, default, positions, normals, True),
         "geometry": lambda: geometry_pass(rig, default),
     }
+    if annotated:
+        configurations["annotated"] = lambda: annotated_pass(rig, default, False)
+        configurations["annotated+archived"] = lambda: annotated_pass(rig, default, True)
     samples: dict[str, list[float]] = {name: [] for name in configurations}
     for _ in range(runs):
         for name, measure in configurations.items():
@@ -166,6 +196,20 @@ def share_row(samples: dict[str, list[float]], runs: int) -> Row:
                runs=runs)
 
 
+def annotation_rows(samples: dict[str, list[float]], runs: int) -> list[Row]:
+    """The annotated frame against the default one, per pass."""
+    default = float(np.median(samples["default"]))
+    rows = []
+    for config, title in (("annotated", "annotations (face pass, labels)"),
+                          ("annotated+archived", "annotations, archive compressed inline")):
+        median = float(np.median(samples[config]))
+        rows.append(Row("render", f"cat: skincli default + {title}", median, "ms/frame", default,
+                        "skincli default", TARGET_ANNOTATED * default, False,
+                        f"{median / default:.2f}x the default frame; target < 1.5x",
+                        median / 1000, float(np.min(samples[config])) / 1000, runs))
+    return rows
+
+
 def run(runs: int, quick: bool) -> list[Row]:
     passes = min(runs, 3) if quick else min(runs, 5)
     rows: list[Row] = []
@@ -174,9 +218,10 @@ def run(runs: int, quick: bool) -> list[Row]:
         rows += [placeholder("render", "cat 640x480 ms/frame", "ms/frame",
                              note="assets/cat not built (make cat)")]
     else:
-        samples = measure_rig(cat, 12 if quick else 48, passes)
+        samples = measure_rig(cat, 12 if quick else 48, passes, annotated=True)
         rows += rows_for(f"cat ({len(cat.mesh.faces) // 1000}k triangles, walk)", samples, passes)
         rows.append(share_row(samples, passes))
+        rows += annotation_rows(samples, passes)
     dense = rigs.bending_ellipsoid(5 if quick else 7)
     samples = measure_rig(dense, 4 if quick else 12, passes)
     rows += rows_for(f"{len(dense.mesh.faces) // 1000}k-triangle ellipsoid (2 joints)",

@@ -1,4 +1,4 @@
-"""The command line: ``skincli inspect|render|weights|export|compare|batch``.
+"""The command line: ``skincli inspect|render|weights|export|compare|batch|annotations``.
 
 Each command lives in ``skincli/commands/<name>.py`` and imports its heavy
 dependencies (pyrender, trimesh, numba) inside the command, so ``skincli --help``
@@ -24,6 +24,7 @@ COMMANDS = {
     "export": "export",
     "compare": "compare",
     "batch": "batch",
+    "annotations": "annotations",
 }
 
 

@@ -489,39 +489,48 @@ def render_jobs(requested, poser, frame_count: int, size, style) -> int:
     return jobs
 
 
-def _render_setup(rig, plan):
+def _render_setup(rig, plan, annotator=None):
     from .frames import Poser
     from .render import renderer_for
 
     poser = Poser(rig, plan.posing, len(plan))
-    return poser, plan, renderer_for(poser, plan)
+    return poser, plan, annotator, renderer_for(poser, plan, faces=annotator is not None)
 
 
 def _render_part(state, frames: slice):
-    """(n, H, W, 3) uint8: the frames of one part of the plan."""
+    """(n, H, W, 3) uint8: the frames of one part of the plan, and their annotation
+    records (None without an annotator)."""
     import numpy as np
 
-    from .render import render_frames
+    from .render import render_annotated, render_frames
 
-    poser, plan, renderer = state
-    return np.stack(list(render_frames(poser, plan.part(frames), renderer)))
+    poser, plan, annotator, renderer = state
+    if annotator is None:
+        return np.stack(list(render_frames(poser, plan.part(frames), renderer))), None
+    images, records = zip(*render_annotated(poser, plan.part(frames), annotator, renderer))
+    return np.stack(images), list(records)
 
 
-def frames_in_order(poser, plan, jobs: int = 1) -> Iterator:
+def frames_in_order(poser, plan, jobs: int = 1, annotator=None) -> Iterator:
     """The frames of ``plan`` as ``render.render_frames`` gives them, (H, W, 3) uint8 one
-    at a time, rendered by ``jobs`` worker processes (each with its own GL context)."""
-    from .render import render_frames
+    at a time, rendered by ``jobs`` worker processes (each with its own GL context).
+    With an ``annotations.Annotator``: (picture, record) pairs, as
+    ``render.render_annotated`` gives them."""
+    from .render import render_annotated, render_frames
 
     if jobs <= 1:
-        yield from render_frames(poser, plan)
+        if annotator is None:
+            yield from render_frames(poser, plan)
+        else:
+            yield from render_annotated(poser, plan, annotator)
         return
     parts = frame_parts(len(plan), poser.chunk, jobs)
     prepare_render_workers(plan.look.backend)
-    with WorkerPool(jobs, _render_setup, (poser.rig, plan), worker_environment(jobs)) as pool:
+    with WorkerPool(jobs, _render_setup, (poser.rig, plan, annotator), worker_environment(jobs)) as pool:
         results = ordered(pool, _render_part, parts, window=jobs + 1)
         try:
-            for frames in results:
-                yield from frames
+            for frames, records in results:
+                yield from (frames if records is None else zip(frames, records))
         finally:
             results.close()
 

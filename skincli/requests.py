@@ -21,11 +21,14 @@ from pathlib import Path
 
 from .errors import SkincliError
 from .render.look import ANTIALIAS, BACKENDS, FLOORS, VIEWS, Look
+from .variation import Jitter, check_jitter, parse_jitter
 
 MODES = ("skin", "bind", "skeleton", "weights", "distortion")
 SKINNING = ("lbs", "dqs", "cor")
 INTERPOLATIONS = ("linear", "step")
 WEIGHT_VIEWS = ("bone", "dominant", "influences")
+# Images ``--annotations-include`` adds to each frame's annotations.
+ANNOTATION_EXTRAS = ("normals",)
 # Job lists give flags as yes/no: for --antialias those mean fxaa/off.
 ANTIALIAS_WORDS = {"true": "fxaa", "yes": "fxaa", "on": "fxaa", "1": "fxaa",
                    "false": "off", "no": "off", "none": "off", "0": "off"}
@@ -130,6 +133,47 @@ class Skinning:
             raise RequestError("--max-influences", "must be at least 1")
 
 
+@dataclass(frozen=True)
+class Annotations:
+    """``--annotations DIR``: with every picture, what it shows (``skincli.annotations``);
+    folder None: none. include: extra images (``ANNOTATION_EXTRAS``); parts: a
+    two-column file naming each joint's body part."""
+
+    folder: str | None = None
+    include: tuple[str, ...] = ()
+    parts: str | None = None
+
+    def validate(self) -> None:
+        for extra in self.include:
+            _choice("--annotations-include", extra, ANNOTATION_EXTRAS)
+        if self.folder is None and (self.include or self.parts):
+            option = "--parts" if self.parts else "--annotations-include"
+            raise RequestError(option, "needs --annotations DIR")
+
+
+@dataclass(frozen=True)
+class Variation:
+    """``--seed N``: camera, background and light drawn within ``jitter``'s ranges
+    (``skincli.variation``); seed None: none."""
+
+    seed: int | None = None
+    jitter: Jitter = field(default_factory=Jitter)
+
+    def validate(self) -> None:
+        if self.seed is not None and not (isinstance(self.seed, int) and self.seed >= 0):
+            raise RequestError("--seed", "must be a whole number, 0 or more")
+        try:
+            check_jitter(self.jitter)
+        except ValueError as error:
+            raise RequestError("--jitter", str(error)) from None
+
+    def applied(self, look: Look):
+        """(the look to render, the values drawn or None)."""
+        if self.seed is None:
+            return look, None
+        return self.jitter.applied(look, self.seed)
+
+
 # ---------------------------------------------------------------- the requests
 
 
@@ -147,6 +191,8 @@ class RenderRequest:
     look: Look = field(default_factory=Look)
     output: str = "cat.mp4"
     jobs: int | str = "auto"
+    annotations: Annotations = field(default_factory=Annotations)
+    variation: Variation = field(default_factory=Variation)
 
     def validate(self) -> "RenderRequest":
         _choice("--mode", self.mode, MODES)
@@ -170,6 +216,8 @@ class WeightsRequest:
     skinning: Skinning = field(default_factory=Skinning)
     look: Look = field(default_factory=Look)
     output: str = "cat-weights.png"
+    annotations: Annotations = field(default_factory=Annotations)
+    variation: Variation = field(default_factory=Variation)
 
     def validate(self) -> "WeightsRequest":
         _choice("view", self.view, WEIGHT_VIEWS)
@@ -196,6 +244,8 @@ class CompareRequest:
     max_influences: int | None = None
     look: Look = field(default_factory=Look)
     output: str = "cat-compare.mp4"
+    annotations: Annotations = field(default_factory=Annotations)
+    variation: Variation = field(default_factory=Variation)
 
     def validate(self) -> "CompareRequest":
         if not self.methods or len(set(self.methods)) != len(self.methods):
@@ -206,6 +256,8 @@ class CompareRequest:
         Skinning(self.methods[0], self.max_influences).validate()
         self.timing.validate()
         validate_look(self.look)
+        self.annotations.validate()
+        self.variation.validate()
         return self
 
 
@@ -241,6 +293,8 @@ def _validate_parts(request) -> None:
     request.timing.validate()
     request.skinning.validate()
     validate_look(request.look)
+    request.annotations.validate()
+    request.variation.validate()
 
 
 def _choice(option: str, value, choices) -> None:
@@ -298,6 +352,25 @@ def parse_fps(text) -> float | str:
     return rate
 
 
+def parse_include(text) -> tuple[str, ...]:
+    """'normals' or a comma-separated list of ``ANNOTATION_EXTRAS``."""
+    names = tuple(dict.fromkeys(n.strip().lower() for n in str(text).split(",") if n.strip()))
+    for name in names:
+        if name not in ANNOTATION_EXTRAS:
+            raise ValueError(f"{name!r}: expected one of {', '.join(ANNOTATION_EXTRAS)}")
+    return names
+
+
+def parse_seed(text) -> int:
+    try:
+        seed = int(text)
+    except ValueError:
+        raise ValueError(f"{text!r}: expected a whole number") from None
+    if seed < 0:
+        raise ValueError(f"{text!r}: must be 0 or more")
+    return seed
+
+
 def parse_jobs(text) -> int | str:
     """'auto' or a positive whole number of processes."""
     if text is None or str(text).strip().lower() == "auto":
@@ -311,6 +384,7 @@ def parse_jobs(text) -> int | str:
     return count
 
 
-__all__ = ["RigSource", "Timing", "Look", "Skinning", "validate_look", "RenderRequest", "WeightsRequest",
-           "CompareRequest", "ExportRequest", "RequestError", "REQUESTS", "replace",
-           "parse_size", "parse_color", "parse_antialias", "parse_fps", "parse_jobs"]
+__all__ = ["RigSource", "Timing", "Look", "Skinning", "Annotations", "Variation", "Jitter",
+           "validate_look", "RenderRequest", "WeightsRequest", "CompareRequest", "ExportRequest",
+           "RequestError", "REQUESTS", "replace", "parse_size", "parse_color", "parse_antialias",
+           "parse_fps", "parse_jobs", "parse_include", "parse_seed", "parse_jitter"]

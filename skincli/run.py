@@ -121,15 +121,27 @@ def check_output(output: str) -> None:
     check_writable(output, 1 if str(output).lower().endswith(".png") else 2)
 
 
-def write_frames(images, output: str, rate: float, count: int, context: Context, what: str = ""):
-    """Stream ``count`` pictures into ``output`` with a progress bar; say where they went."""
+def write_frames(images, output: str, rate: float, count: int, context: Context, what: str = "",
+                 annotations=()):
+    """Stream ``count`` pictures into ``output`` with a progress bar; say where they went.
+    annotations: ``annotations.AnnotationWriter``s; ``images`` then gives (picture,
+    record) pairs (a list of records, one per writer, for several), and the annotations
+    are written beside the pictures, whole or not at all like them."""
     from .write import open_writer
 
     writer = open_writer(output, rate, count)  # bad output names fail before rendering
     progress = Progress(count, "frames", context.quiet or count < 2)
     size = None
-    with writer, contextlib.closing(iter(images)) as frames:
+    with contextlib.ExitStack() as stack:
+        stack.enter_context(writer)
+        for folder in annotations:
+            stack.enter_context(folder)
+        frames = stack.enter_context(contextlib.closing(iter(images)))
         for image in frames:
+            if annotations:
+                image, records = image
+                for folder, record in zip(annotations, records if len(annotations) > 1 else [records]):
+                    folder.write(record)
             writer.write(image)
             size = image.shape[1], image.shape[0]
             progress.advance()
@@ -139,6 +151,35 @@ def write_frames(images, output: str, rate: float, count: int, context: Context,
     width, height = size
     context.note(f"wrote {where}: {count} frame{'s' * (count != 1)}, {what or f'{width}x{height}'}"
                  + (f", {rate:.4g} fps" if count > 1 else ""))
+    for folder in annotations:
+        context.note(f"wrote {folder.folder}/: camera.json, keypoints.json and {count} "
+                     f"frame annotation{'s' * (count != 1)}")
+
+
+def check_annotations(spec) -> None:
+    """Refuse an annotations folder that cannot be written, before any work."""
+    from .files import check_writable
+
+    if spec.folder is not None:
+        check_writable([Path(spec.folder) / "camera.json"])
+
+
+def annotation_writer(spec, poser, plan, output: str, rate: float, drawn, folder=None,
+                      extra: dict | None = None):
+    """The AnnotationWriter of a render (None when none is asked for); ``drawn``: the
+    variation's values (``variation.Drawn``) or None; folder: instead of the spec's;
+    extra: more of camera.json."""
+    from .annotations import AnnotationWriter, Annotator, picture_names, picture_path
+
+    if spec.folder is None:
+        return None
+    annotator = Annotator.for_plan(poser, plan, spec)
+    folder = folder or spec.folder
+    extra = {"pictures": picture_path(output, len(plan), folder), **(extra or {})}
+    if drawn is not None:
+        annotator.constants = drawn.arrays()
+        extra["variation"] = drawn.describe()
+    return AnnotationWriter(folder, annotator, rate, picture_names(output, len(plan)), extra)
 
 
 # ---------------------------------------------------------------- render and weights
@@ -159,32 +200,35 @@ class Setup:
         return plan_render(self.poser, self.times.times, look, self.style, keep=keep)
 
 
-def render_setup(request: RenderRequest, rig, context: Context) -> Setup:
+def render_setup(request: RenderRequest, rig, context: Context, look=None) -> Setup:
+    """look: the request's look as the variation drew it (default: the request's)."""
     from .views import render_style
 
+    look = look or request.look
     mode = request.mode
     if rig.mesh is None and mode == "skin":
         context.note("skincli: note: the rig has no mesh; drawing its skeleton (--mode skeleton)")
         mode = "skeleton"
-    times = requested_times(rig, request.timing, request.look.orbit, still=mode == "bind",
+    times = requested_times(rig, request.timing, look.orbit, still=mode == "bind",
                             gif=is_gif(request.output))
     posing = posing_of(times, request.timing, request.skinning, bind=mode == "bind",
                        mesh=mode != "skeleton")
     style = render_style(rig, mode, request.skeleton, request.skinning.max_influences,
-                         request.look.size, request.look.background)
+                         look.size, look.background)
     return Setup(Poser(rig, posing, len(times.times)), times, style)
 
 
-def weights_setup(request: WeightsRequest, rig, context: Context) -> Setup:
+def weights_setup(request: WeightsRequest, rig, context: Context, look=None) -> Setup:
     """The bind pose as one picture unless ``--frames`` (or ``--orbit``) asks for more."""
     from .views import weights_style
 
+    look = look or request.look
     still = request.timing.frames is None
-    times = requested_times(rig, request.timing, request.look.orbit, still=still,
+    times = requested_times(rig, request.timing, look.orbit, still=still,
                             gif=is_gif(request.output))
     posing = posing_of(times, request.timing, request.skinning, bind=still)
     style = weights_style(rig, request.view, request.bone, request.skinning.max_influences,
-                          request.look.size, request.look.background, request.skeleton, request.flat)
+                          look.size, look.background, request.skeleton, request.flat)
     return Setup(Poser(rig, posing, len(times.times)), times, style)
 
 
@@ -197,28 +241,39 @@ def render(request: RenderRequest, context: Context = Context()) -> None:
 
     request.validate()
     check_output(request.output)
+    check_annotations(request.annotations)
     if request.jobs != "auto" and request.jobs > 1:
         prepare_render_workers(request.look.backend)  # loads while the rig is read
-    setup = render_setup(request, load_rig(request.rig, context), context)
+    look, drawn = request.variation.applied(request.look)
+    setup = render_setup(request, load_rig(request.rig, context), context, look)
     count = len(setup.times.times)
-    workers = render_jobs(request.jobs, setup.poser, count, request.look.size, setup.style)
+    workers = render_jobs(request.jobs, setup.poser, count, look.size, setup.style)
     if workers > 1:
-        prepare_render_workers(request.look.backend)
-    plan = setup.plan(request.look, keep=workers == 1)
-    write_frames(frames_in_order(setup.poser, plan, workers), request.output, setup.times.rate,
-                 count, context)
+        prepare_render_workers(look.backend)
+    plan = setup.plan(look, keep=workers == 1)
+    annotations = annotation_writer(request.annotations, setup.poser, plan, request.output,
+                                    setup.times.rate, drawn)
+    annotator = None if annotations is None else annotations.annotator
+    write_frames(frames_in_order(setup.poser, plan, workers, annotator), request.output,
+                 setup.times.rate, count, context, annotations=[annotations] if annotations else [])
 
 
 def weights(request: WeightsRequest, context: Context = Context()) -> None:
     """``skincli weights``: see WeightsRequest."""
-    from .render import render_frames
+    from .render import render_annotated, render_frames
 
     request.validate()
     check_output(request.output)
-    setup = weights_setup(request, load_rig(request.rig, context), context)
-    plan = setup.plan(request.look)
-    write_frames(render_frames(setup.poser, plan), request.output, setup.times.rate, len(plan),
-                 context)
+    check_annotations(request.annotations)
+    look, drawn = request.variation.applied(request.look)
+    setup = weights_setup(request, load_rig(request.rig, context), context, look)
+    plan = setup.plan(look)
+    annotations = annotation_writer(request.annotations, setup.poser, plan, request.output,
+                                    setup.times.rate, drawn)
+    frames = (render_frames(setup.poser, plan) if annotations is None
+              else render_annotated(setup.poser, plan, annotations.annotator))
+    write_frames(frames, request.output, setup.times.rate, len(plan), context,
+                 annotations=[annotations] if annotations else [])
 
 
 # ---------------------------------------------------------------- compare
@@ -226,7 +281,7 @@ def weights(request: WeightsRequest, context: Context = Context()) -> None:
 
 def compare(request: CompareRequest, context: Context = Context()) -> None:
     """``skincli compare``: one camera for every method's frames, the panels drawn by
-    one GL context into grids."""
+    one GL context into grids. Annotations go to one folder per method."""
     from .render import Look, framing_points, plan_render
     from .render.compose import grid_template, label_height, scale_strip
     from .render.plan import KEEP_BYTES
@@ -234,13 +289,16 @@ def compare(request: CompareRequest, context: Context = Context()) -> None:
 
     request.validate()
     check_output(request.output)
+    check_annotations(request.annotations)
     rig = load_rig(request.rig, context)
     if rig.mesh is None or rig.skin is None:
         raise SkincliError("has no skinned mesh to compare skinning methods on", rig.source,
                            code="NO_MESH")
-    times = requested_times(rig, request.timing, request.look.orbit, gif=is_gif(request.output))
-    size = request.look.size
-    look = Look(**{**request.look.__dict__, "size": (size[0], size[1] - label_height(size[1]))})
+    varied, drawn = request.variation.applied(request.look)
+    times = requested_times(rig, request.timing, varied.orbit, gif=is_gif(request.output))
+    size = varied.size
+    band = label_height(size[1])
+    look = Look(**{**varied.__dict__, "size": (size[0], size[1] - band)})
     style = (distortion_style(rig, look.size, look.background, request.skeleton, with_bar=False)
              if request.mode == "distortion" else _plain_style(request.skeleton))
     posers = [Poser(rig, posing_of(times, request.timing, _skinning(m, request.max_influences)),
@@ -263,19 +321,34 @@ def compare(request: CompareRequest, context: Context = Context()) -> None:
     template = grid_template([METHOD_LABELS[m] for m in request.methods], size, look.background, strip)
     height, width = template.shape[:2]
     panels = f"{len(posers)} panels of {size[0]}x{size[1]} ({width}x{height})"
-    write_frames(_panel_grids(posers, plans, template, size), request.output, times.rate,
-                 len(times.times), context, panels)
+    annotations = [annotation_writer(
+        request.annotations, poser, plan, request.output, times.rate, drawn,
+        folder=Path(request.annotations.folder) / method,
+        extra={"method": method, "panel": {"left": i * size[0], "top": band, "grid_width": width,
+                                           "grid_height": height}})
+        for i, (method, poser, plan) in enumerate(zip(request.methods, posers, plans))
+    ] if request.annotations.folder is not None else []
+    write_frames(_panel_grids(posers, plans, template, size, [a.annotator for a in annotations]),
+                 request.output, times.rate, len(times.times), context, panels, annotations)
 
 
-def _panel_grids(posers, plans, template, size):
-    from .render import render_frames, renderer_for
+def _panel_grids(posers, plans, template, size, annotators=()):
+    """Grids of the methods' panels; with annotators (one per method), (grid, records)."""
+    from .render import render_annotated, render_frames, renderer_for
     from .render.compose import grids
 
     with contextlib.ExitStack() as stack:
-        renderer = stack.enter_context(renderer_for(posers[0], plans[0]))
-        streams = [stack.enter_context(contextlib.closing(render_frames(p, plan, renderer)))
-                   for p, plan in zip(posers, plans)]
-        yield from grids(template, size, zip(*streams))
+        renderer = stack.enter_context(renderer_for(posers[0], plans[0], faces=bool(annotators)))
+        if not annotators:
+            streams = [stack.enter_context(contextlib.closing(render_frames(p, plan, renderer)))
+                       for p, plan in zip(posers, plans)]
+            yield from grids(template, size, zip(*streams))
+            return
+        streams = [stack.enter_context(contextlib.closing(render_annotated(p, plan, a, renderer)))
+                   for p, plan, a in zip(posers, plans, annotators)]
+        for panels in zip(*streams):
+            images, records = zip(*panels)
+            yield next(grids(template, size, [images])), list(records)
 
 
 def _plain_style(skeleton: bool):

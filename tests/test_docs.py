@@ -22,3 +22,14 @@ def test_format_examples_form_a_working_rig(tmp_path):
     bent = rig.deform(rig.sample(1.0))
     np.testing.assert_allclose(bent[3], [1.1, 0.0, 0.0], atol=1e-12)
     np.testing.assert_allclose(bent[2], 0.5 * (np.array([1, 0.1, 0]) + np.array([0.9, 0, 0])), atol=1e-12)
+
+
+def test_the_cats_parts_example_names_every_joint(tmp_path):
+    from skincli.annotations import Parts
+
+    text = (ROOT / "docs" / "annotations.md").read_text()
+    (block,) = re.findall(r"```parts\n(.*?)```", text, re.S)
+    (tmp_path / "parts.txt").write_text(block)
+    rig = skincli.load(ROOT / "assets" / "cat")
+    parts = Parts.read(tmp_path / "parts.txt", rig.skeleton.names)
+    assert (parts.of_joint >= 0).all() and len(parts.names) == 7

@@ -177,7 +177,7 @@ def test_separate_processes_draw_the_same_bytes(shared):
             outcomes += pool.wait(30)
     assert all(o.status == "done" for o in outcomes)
     for other in outcomes[1:]:
-        np.testing.assert_array_equal(outcomes[0].value, other.value)
+        np.testing.assert_array_equal(outcomes[0].value[0], other.value[0])
 
 
 @pytest.mark.slow

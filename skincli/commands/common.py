@@ -111,6 +111,31 @@ def look_options(command):
     ])
 
 
+def dataset_options(command):
+    """--annotations, --annotations-include, --parts, --seed, --jitter."""
+    return _decorate(command, [
+        click.option("--annotations", "annotations_folder", metavar="DIR",
+                     help="Beside the pictures, what each shows: DIR/camera.json (intrinsics, "
+                     "conventions), DIR/%04d.npz per frame (camera, 2D/3D joints and their "
+                     "visibility, depth, mask, body-part labels) and DIR/keypoints.json (COCO "
+                     "keypoints)."),
+        click.option("--annotations-include", "annotations_include", metavar="LIST",
+                     callback=_parsing(requests.parse_include),
+                     help="Extra images per frame: normals (camera-space unit normals)."),
+        click.option("--parts", "parts_file", type=click.Path(exists=True, dir_okay=False),
+                     help="A two-column text file (joint, part name): label pixels with "
+                     "these parts instead of joints."),
+        click.option("--seed", type=click.IntRange(min=0),
+                     help="Vary the camera, background and key light at random within "
+                     "--jitter's ranges, the same for the same seed on every machine."),
+        click.option("--jitter", metavar="SPEC", callback=_parsing(requests.parse_jitter),
+                     help="Ranges for --seed, e.g. azimuth=180,elevation=20,distance=0.3,"
+                     "background=0.15:0.95,light=30 (these are the defaults; degrees ±, "
+                     "distance up to that share farther, background sRGB LOW:HIGH; 0 "
+                     "switches one off)."),
+    ])
+
+
 def jobs_option(command):
     """--jobs N|auto (default auto: see the help text and ``parallel.choose_jobs``)."""
     return click.option(
@@ -144,6 +169,17 @@ def look(params: dict) -> requests.Look:
                          params.get("elevation"), params.get("distance"), bool(params.get("orbit")),
                          params["background"], params["floor"], params["backend"],
                          params["antialias"])
+
+
+def annotations(params: dict) -> requests.Annotations:
+    return requests.Annotations(params.get("annotations_folder"),
+                                tuple(params.get("annotations_include") or ()),
+                                params.get("parts_file"))
+
+
+def variation(params: dict) -> requests.Variation:
+    jitter = params.get("jitter")
+    return requests.Variation(params.get("seed"), jitter if jitter is not None else requests.Jitter())
 
 
 def default_output(rig, suffix: str) -> str:

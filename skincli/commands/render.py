@@ -5,8 +5,9 @@ from __future__ import annotations
 
 import click
 
-from .common import (clip_options, default_output, jobs_option, look, look_options, rig_options,
-                     rig_source, run_request, skinning, skinning_options, timing)
+from .common import (annotations, clip_options, dataset_options, default_output, jobs_option, look,
+                     look_options, rig_options, rig_source, run_request, skinning, skinning_options,
+                     timing, variation)
 
 
 def request_of(params: dict):
@@ -16,7 +17,7 @@ def request_of(params: dict):
     return RenderRequest(rig_source(params), timing(params), params["mode"],
                          bool(params["show_skeleton"]), skinning(params), look(params),
                          params.get("output") or default_output(params.get("rig"), ".mp4"),
-                         params.get("jobs", "auto"))
+                         params.get("jobs", "auto"), annotations(params), variation(params))
 
 
 @click.command("render")
@@ -33,6 +34,7 @@ def request_of(params: dict):
               help="Draw the skeleton over the mesh (seen through it).")
 @skinning_options
 @look_options
+@dataset_options
 @jobs_option
 @click.option("-o", "--output", metavar="OUT",
               help="OUT.mp4, OUT.gif, a frames/%04d.png pattern, a folder, or one .png for one "
@@ -47,6 +49,7 @@ def render_command(ctx, **params):
       skincli render fox.glb -a Run --skeleton -o run.gif
       skincli render --frames 12 --camera side -o pose.png
       skincli render --orbit --fps 60 --floor grid -o turntable.mp4
+      skincli render --annotations walk/ --seed 3 -o walk/frames/   # a data set
 
     The camera is fitted once to every requested frame, so nothing leaves the picture.
     RIG is a rig folder, a .glb/.gltf/.bvh/.fbx file or a bundled rig's name (cat,

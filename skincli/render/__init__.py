@@ -15,14 +15,16 @@ The modules, from the bottom up (each opens with its contract):
 - ``pyrender_ext``: pyrender's renderer, offscreen context and scene, subclassed;
 - ``gl``: ``Renderer``, the GL context and scene skincli draws with;
 - ``plan``: ``plan_render``, the camera fitted to the whole clip;
-- ``draw``: ``renderer_for`` and ``render_frames``, the frame loop.
+- ``labels``: what each pixel shows (depth, part, normal) from the pass that labels
+  pixels with faces, pure numpy;
+- ``draw``: ``renderer_for`` and ``render_frames`` (``render_annotated``), the frame loop.
 
 Importing the package imports no OpenGL: pyrender is loaded when a ``Renderer`` is
 made (``backend.import_pyrender``), so ``skincli inspect`` works without a GL library.
 """
 
 from .backend import choose_backend, gpu_present, import_pyrender
-from .draw import facing_shaded, render_frames, renderer_for
+from .draw import facing_shaded, render_annotated, render_frames, renderer_for
 from .gl import BONE_COLOR, SKIN_COLOR, Renderer, srgb_to_linear
 from .look import ANTIALIAS, BACKGROUND, Look, Style
 from .plan import RenderPlan, framing_points, plan_render
@@ -30,5 +32,5 @@ from .plan import RenderPlan, framing_points, plan_render
 __all__ = [
     "ANTIALIAS", "BACKGROUND", "BONE_COLOR", "SKIN_COLOR", "Look", "RenderPlan", "Renderer", "Style",
     "choose_backend", "facing_shaded", "framing_points", "gpu_present", "import_pyrender",
-    "plan_render", "render_frames", "renderer_for", "srgb_to_linear",
+    "plan_render", "render_annotated", "render_frames", "renderer_for", "srgb_to_linear",
 ]

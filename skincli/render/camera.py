@@ -38,21 +38,23 @@ MARGIN = 0.06
 
 @dataclass(frozen=True)
 class View:
-    """Where the camera looks from; None fields are fitted to the clip."""
+    """Where the camera looks from; None fields are fitted to the clip, and a fitted
+    distance is multiplied by ``distance_scale``."""
 
     azimuth: float = VIEWS[DEFAULT_VIEW][0]
     elevation: float = VIEWS[DEFAULT_VIEW][1]
     distance: float | None = None
     orbit: bool = False
     yfov: float = DEFAULT_YFOV
+    distance_scale: float = 1.0
 
     @classmethod
     def named(cls, name: str = DEFAULT_VIEW, azimuth=None, elevation=None, distance=None,
-              orbit: bool = False) -> "View":
+              orbit: bool = False, distance_scale: float = 1.0) -> "View":
         base_azimuth, base_elevation = VIEWS[name]
         return cls(base_azimuth if azimuth is None else float(azimuth),
                    base_elevation if elevation is None else float(elevation),
-                   distance, orbit)
+                   distance, orbit, distance_scale=distance_scale)
 
 
 def camera_axes(azimuth: np.ndarray, elevation: float) -> np.ndarray:
@@ -144,6 +146,8 @@ def frame_points(points: np.ndarray, view: View, frame_count: int, aspect: float
                 target = centre_target(points, target, axes, distance, view.yfov, aspect)
                 distance = fit_distance(points, target, axes, view.yfov, aspect)
         axes = np.broadcast_to(axes, (frame_count, 3, 3))
+    if view.distance is None:
+        distance *= view.distance_scale
     radius = float(np.linalg.norm(high - low)) / 2 + 1e-6
     znear = max(distance - 3 * radius, distance * 1e-3)
     # Far enough for a floor that runs out of the picture behind the rig.

@@ -20,7 +20,7 @@ from ..frames import Poser
 from ..products import dot, norm
 from .fxaa import prefer_compiled
 from .geometry import skeleton_bones
-from .gl import KEY_LIGHT, Renderer
+from .gl import Renderer
 from .plan import RenderPlan
 from .shadow import shadow_slant
 
@@ -28,9 +28,22 @@ from .shadow import shadow_slant
 def render_frames(poser: Poser, plan: RenderPlan, renderer: Renderer | None = None) -> Iterator[np.ndarray]:
     """The frames of ``plan``, (H, W, 3) uint8 each, rendered one at a time. A
     ``renderer`` built by ``renderer_for`` may be passed to reuse its context."""
+    for image, _ in _drawn(poser, plan, renderer, None):
+        yield image
+
+
+def render_annotated(poser: Poser, plan: RenderPlan, annotator,
+                     renderer: Renderer | None = None) -> Iterator[tuple]:
+    """(picture, annotations.Record) per frame of ``plan``: what ``render_frames`` gives,
+    with what each picture shows (``annotations.Annotator``) from a flat pass that
+    labels pixels with the mesh's faces. A passed ``renderer`` needs ``faces=True``."""
+    yield from _drawn(poser, plan, renderer, annotator)
+
+
+def _drawn(poser: Poser, plan: RenderPlan, renderer: Renderer | None, annotator):
     style = plan.style
     own = renderer is None
-    renderer = renderer or renderer_for(poser, plan)
+    renderer = renderer or renderer_for(poser, plan, faces=annotator is not None)
     if plan.look.antialias == "fxaa" and len(plan) >= COMPILED_FXAA_FROM:
         prefer_compiled()
     canvas = None
@@ -45,18 +58,22 @@ def render_frames(poser: Poser, plan: RenderPlan, renderer: Renderer | None = No
             for i in range(len(frames)):
                 camera = plan.shot.poses[frames.start + i]
                 renderer.set_camera(camera)
+                positions = None if frames.positions is None else frames.positions[i]
+                normals = None if frames.normals is None else frames.normals[i]
                 shown = None if colors is None else colors[i]
                 if shown is not None and style.facing_shade and not style.lit:
-                    shown = facing_shaded(shown, frames.positions[i], frames.normals[i],
-                                          camera[:3, 3], style.facing_shade)
-                image = renderer.draw(
-                    None if frames.positions is None else frames.positions[i],
-                    None if frames.normals is None else frames.normals[i], shown, frames.joints[i])
+                    shown = facing_shaded(shown, positions, normals, camera[:3, 3], style.facing_shade)
+                image = renderer.draw(positions, normals, shown, frames.joints[i])
                 if canvas is not None:
                     image = widen(image, canvas)
                 for overlay in style.overlays:
                     overlay.apply(image)
-                yield image
+                record = None
+                if annotator is not None:
+                    face_ids = None if positions is None else renderer.draw_faces()
+                    record = annotator.frame(plan.first + frames.start + i, frames.times[i], camera,
+                                             positions, normals, frames.joints[i], face_ids)
+                yield image, record
     finally:
         if own:
             renderer.close()
@@ -105,14 +122,17 @@ def facing_shaded(colors: np.ndarray, positions: np.ndarray, normals: np.ndarray
     return shaded
 
 
-def renderer_for(poser: Poser, plan: RenderPlan) -> Renderer:
+def renderer_for(poser: Poser, plan: RenderPlan, faces: bool = False) -> Renderer:
     """A Renderer set up for ``plan``: the mesh (unless only joints are drawn), the
-    skeleton, the floor, the lens."""
+    skeleton, the floor, the lens; faces: the pass that labels pixels with the mesh's
+    faces (``Renderer.draw_faces``, for annotations)."""
     rig, look, style = poser.rig, plan.look, plan.style
     renderer = Renderer(plan.render_size, look.backend, look.background, style.lit,
-                        antialias=look.antialias)
+                        antialias=look.antialias, key_light=look.light)
     if poser.draws_mesh:
         renderer.set_mesh(rig.mesh, colored=style.vertex_colors is not None)
+        if faces:
+            renderer.set_face_labels()
     if style.skeleton or not poser.draws_mesh:
         rest = rig.rest_pose().translations
         deforming = None
@@ -124,6 +144,6 @@ def renderer_for(poser: Poser, plan: RenderPlan) -> Renderer:
                               color=style.bone_color)
     if look.floor != "none":
         renderer.set_floor(plan.bounds, plan.scale, look.floor,
-                           shadow_slant(plan.shot.poses[0], KEY_LIGHT))
+                           shadow_slant(plan.shot.poses[0], look.light))
     renderer.set_lens(plan.shot)
     return renderer

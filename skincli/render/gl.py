@@ -27,7 +27,7 @@ from ..errors import SkincliError
 from .backend import choose_backend, import_pyrender
 from .camera import Shot
 from .fxaa import antialiased
-from .look import BACKGROUND, BONE_COLOR
+from .look import BACKGROUND, BONE_COLOR, KEY_LIGHT
 from .geometry import (bone_faces, bone_geometry, is_closed_outward, joint_geometry, surface_samples,
                        unit_sphere)
 from .shadow import SHADOW_STRENGTH, ShadowGrid, floor_texture, grid_step, shadow_field
@@ -38,8 +38,6 @@ MSAA_SAMPLES = 4
 # sRGB colours of what skincli draws itself.
 SKIN_COLOR = (0.76, 0.75, 0.73)
 JOINT_COLOR = (0.95, 0.97, 1.0)
-# Where the key light comes from, in camera space (x right, y up, z towards the viewer).
-KEY_LIGHT = (-0.5, 0.75, 0.45)
 # Opacity of the skeleton where the mesh hides it (it is drawn over the mesh, this dim).
 HIDDEN_BONE_OPACITY = 0.6
 
@@ -50,10 +48,11 @@ class Renderer:
 
     Set up with set_mesh / set_skeleton / set_floor / set_lens, then per frame
     set_camera and draw. The floor and its shadow are drawn unlit (exact colours, so the
-    floor melts into the background); everything else is lit unless lit=False."""
+    floor melts into the background); everything else is lit unless lit=False.
+    key_light: the direction towards the key light in camera space."""
 
     def __init__(self, size=(640, 480), backend: str = "auto", background=BACKGROUND,
-                 lit: bool = True, antialias: str = "fxaa"):
+                 lit: bool = True, antialias: str = "fxaa", key_light=KEY_LIGHT):
         self.pyrender = pr = import_pyrender(backend)
         # Only now: pyrender_ext imports pyrender, which must be bound to the backend first.
         from .pyrender_ext import OffscreenRenderer, OrderedScene
@@ -74,7 +73,7 @@ class Renderer:
         self.scene = OrderedScene(bg_color=self.background + (1.0,), ambient_light=(0.16, 0.16, 0.17))
         self._camera = pr.PerspectiveCamera(yfov=0.6, aspectRatio=self.size[0] / self.size[1])
         self._camera_node = self.scene.add(self._camera)
-        self._lights = _add_lights(pr, self.scene)
+        self._lights = _add_lights(pr, self.scene, key_light)
         self.mesh_geometry: _DynamicGeometry | None = None
         self._mesh_node = self._skeleton_node = None
         self._floor_nodes: list = []
@@ -100,6 +99,7 @@ class Renderer:
         if not self.lit:
             self._unlit.update(id(p) for p in self.mesh_geometry.primitives)
         self._mesh_node = self.scene.add(pr.Mesh(self.mesh_geometry.primitives))
+        self._mesh_source = mesh
         self._samples = surface_samples(mesh.vertices, mesh.faces)
 
     def _group_material(self, group, colored: bool, textured: bool, closed: bool):
@@ -213,6 +213,40 @@ class Renderer:
                 self._shadow["texture"].update(shadow_field(points, self._shadow["grid"]))
         color, _ = self._offscreen.render_offscreen(self.scene)
         return antialiased(color) if self.antialias == "fxaa" else color
+
+    # -- the face pass (annotations) ---------------------------------------------------
+
+    def set_face_labels(self) -> None:
+        """Prepare ``draw_faces`` (set_mesh first): the first triangle of each of the
+        mesh's primitives (one per material group)."""
+        mesh = self._mesh_source
+        if len(mesh.faces) >= (1 << 24) - 1:
+            raise SkincliError(f"a mesh of {len(mesh.faces)} faces is too many to label "
+                               f"(at most {(1 << 24) - 2})")
+        groups = [g for g in mesh.groups if g.stop > g.start]
+        self._face_offsets = {id(p): g.start for p, g in zip(self.mesh_geometry.primitives, groups)}
+
+    def draw_faces(self) -> np.ndarray:
+        """(H, W) int32: the index of the mesh face covering each pixel centre in the last
+        ``draw``, -1 where none does. The same mesh, camera and culling, each triangle
+        in a flat colour spelling its index (shaders/faces.frag), nothing else shown."""
+        from .pyrender_ext import RenderFlags
+
+        self._offscreen.make_current()
+        nodes = [n for n in self.scene.mesh_nodes if n is not self._mesh_node]
+        shown = [n.mesh.is_visible for n in nodes]
+        background = self.scene.bg_color.copy()
+        try:
+            for node in nodes:
+                node.mesh.is_visible = False
+            self.scene.bg_color = (0.0, 0.0, 0.0, 1.0)
+            with self._offscreen.labelling(self._face_offsets):
+                color, _ = self._offscreen.render_offscreen(self.scene, RenderFlags.FLAT | RenderFlags.RGBA)
+        finally:
+            for node, visible in zip(nodes, shown):
+                node.mesh.is_visible = visible
+            self.scene.bg_color = background
+        return decode_faces(color)
 
     def _update_skeleton(self, joints: np.ndarray) -> np.ndarray:
         """Move the bones and joint spheres; returns their vertices for the shadow."""
@@ -338,11 +372,11 @@ def _plain(pr, rgb, opacity: float = 1.0):
         roughnessFactor=0.45, alphaMode="OPAQUE" if opacity >= 1 else "BLEND")
 
 
-def _add_lights(pr, scene):
+def _add_lights(pr, scene, key_light=KEY_LIGHT):
     """Key, fill and rim directional lights as (node, pose relative to the camera):
-    the key from above left, a weak fill from the right, a rim from behind."""
+    the key from ``key_light`` (above left), a weak fill from the right, a rim from behind."""
     lights = []
-    for towards_light, intensity in ((KEY_LIGHT, 2.6),
+    for towards_light, intensity in ((key_light, 2.6),
                                      ((0.75, 0.1, 0.55), 0.9),
                                      ((0.15, 0.55, -0.8), 1.6)):
         light = pr.DirectionalLight(color=np.ones(3), intensity=intensity)
@@ -358,6 +392,14 @@ def light_pose(towards_light: np.ndarray) -> np.ndarray:
     pose = np.eye(4)
     pose[:3, 0], pose[:3, 1], pose[:3, 2] = x, np.cross(z, x), z
     return pose
+
+
+def decode_faces(color: np.ndarray) -> np.ndarray:
+    """(H, W) int32 face indices from the face pass's RGBA picture (H, W, 4) uint8:
+    each pixel's bytes read as one little-endian integer (red lowest, as faces.frag
+    writes them), alpha masked off, less the background's 1."""
+    packed = np.ascontiguousarray(color).view("<u4")[..., 0]
+    return (packed & 0xFFFFFF).astype(np.int32) - 1
 
 
 def _rgba(colors) -> np.ndarray:

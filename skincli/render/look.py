@@ -12,6 +12,8 @@ import numpy as np
 
 BACKGROUND = (0.925, 0.93, 0.94)
 BONE_COLOR = (0.22, 0.56, 1.0)
+# Where the key light comes from, in camera space (x right, y up, z towards the viewer).
+KEY_LIGHT = (-0.5, 0.75, 0.45)
 VIEWS = ("three-quarter", "front", "side", "top")
 FLOORS = ("shadow", "grid", "none")
 BACKENDS = ("auto", "osmesa", "egl")
@@ -25,7 +27,9 @@ class Look:
     """size (W, H) pixels; the camera: a named view (``camera.VIEWS``), optional azimuth
     and elevation in degrees and distance in the rig's units (None: fitted), a turntable
     (orbit); background sRGB floats; floor shadow, grid or none; backend auto, osmesa or
-    egl; antialias fxaa, msaa or off."""
+    egl; antialias fxaa, msaa or off. distance_scale: the fitted distance times this
+    (``--seed``'s variation); light: the direction towards the key light in camera space
+    (the fill and rim lights keep theirs)."""
 
     size: tuple[int, int] = (640, 480)
     camera: str = "three-quarter"
@@ -37,11 +41,14 @@ class Look:
     floor: str = "shadow"
     backend: str = "auto"
     antialias: str = "fxaa"
+    distance_scale: float = 1.0
+    light: tuple[float, float, float] = KEY_LIGHT
 
     def view(self):
         from .camera import View
 
-        return View.named(self.camera, self.azimuth, self.elevation, self.distance, self.orbit)
+        return View.named(self.camera, self.azimuth, self.elevation, self.distance, self.orbit,
+                          self.distance_scale)
 
 
 @dataclass(frozen=True, eq=False)

@@ -29,7 +29,9 @@ KEEP_BYTES = 192 * 2**20
 class RenderPlan:
     """times (F,) seconds; the cameras; the bounds (2, 3) of everything drawn over the
     clip (the floor lies at their lowest y) and the rig's size (their diagonal); the
-    look, posing and style; ``frames``: the posed chunks kept from the fit, or None."""
+    look, posing and style; ``frames``: the posed chunks kept from the fit, or None;
+    ``first``: the number of the plan's first frame in the whole render (a worker's
+    part starts mid-clip)."""
 
     times: np.ndarray
     shot: Shot
@@ -39,6 +41,7 @@ class RenderPlan:
     posing: Posing
     style: Style
     frames: list[Frames] | None = field(default=None, repr=False)
+    first: int = 0
 
     @property
     def render_size(self) -> tuple[int, int]:
@@ -48,8 +51,10 @@ class RenderPlan:
 
     def part(self, frames: slice) -> "RenderPlan":
         """The same plan for a slice of the frames (a worker's share), without kept
-        geometry (a worker poses its own)."""
-        return replace(self, times=self.times[frames], shot=self.shot.part(frames), frames=None)
+        geometry (a worker poses its own), numbered from where the slice starts."""
+        start = range(len(self.times))[frames].start
+        return replace(self, times=self.times[frames], shot=self.shot.part(frames), frames=None,
+                       first=self.first + start)
 
     def __getstate__(self):  # kept geometry never travels to worker processes
         return {**self.__dict__, "frames": None}

@@ -1,9 +1,9 @@
 """pyrender, adapted to how skincli draws, by subclassing three of its classes:
 
-- ``Renderer`` (pyrender.renderer.Renderer): five changes, each explained at its method
+- ``Renderer`` (pyrender.renderer.Renderer): six changes, each explained at its method
   (the shader cache in ``ProgramCache``): unlit primitives, primitives drawn in front,
-  a framebuffer multisampled only when asked, a colour-only read-back, and shader
-  programs compiled once per renderer;
+  a framebuffer multisampled only when asked, a colour-only read-back, shader
+  programs compiled once per renderer, and a pass that labels pixels with faces;
 - ``OffscreenRenderer`` (pyrender.OffscreenRenderer): pyrender's offscreen context
   (OSMesa or EGL) whose renderer is that ``Renderer``, drawn with ``render_offscreen``;
 - ``OrderedScene`` (pyrender.Scene): mesh and light nodes in the order they were added.
@@ -23,7 +23,9 @@ function from the pyrender module it is given, keep these ordinary subclasses th
 
 from __future__ import annotations
 
+import contextlib
 import sys
+from pathlib import Path
 
 if "pyrender" not in sys.modules:
     raise ImportError("skincli.render.pyrender_ext is imported only after "
@@ -34,6 +36,11 @@ import pyrender  # noqa: E402
 from OpenGL import GL  # noqa: E402
 from pyrender import RenderFlags  # noqa: E402
 from pyrender.shader_program import ShaderProgramCache  # noqa: E402
+
+# The face pass's shaders (see Renderer.labelling), by absolute path: pyrender's cache
+# joins its shader folder with a name, which leaves an absolute path as it is.
+FACE_SHADERS = tuple(str(Path(__file__).with_name("shaders") / name)
+                     for name in ("faces.vert", "faces.frag"))
 
 
 class ProgramCache(ShaderProgramCache):
@@ -49,8 +56,12 @@ class ProgramCache(ShaderProgramCache):
         super().__init__()
         self._programs: dict = {}
         self.hits = self.misses = 0
+        # (vertex, fragment) shader files used instead of those asked for, while set.
+        self.substitute: tuple[str, str] | None = None
 
     def get_program(self, vertex_shader, fragment_shader, geometry_shader=None, defines=None):
+        if self.substitute is not None:
+            vertex_shader, fragment_shader = self.substitute
         key = (vertex_shader, fragment_shader, geometry_shader, tuple(sorted((defines or {}).items())))
         if key in self._programs:
             self.hits += 1
@@ -78,8 +89,20 @@ class Renderer(pyrender.renderer.Renderer):
         self.in_front = in_front
         self.samples = samples
         self._program_cache = ProgramCache()
+        # The face pass: while ``labelling``, the primitives in ``face_offsets`` (id ->
+        # the mesh index of their first triangle) are drawn by the face shaders.
+        self.face_offsets: dict[int, int] = {}
+        self.labelling = False
 
     def _get_primitive_program(self, primitive, flags, program_flags):
+        if self.labelling and id(primitive) in self.face_offsets:
+            # pyrender works out the attribute locations (the defines); the face shaders
+            # take them in place of its own: no vertex data of their own to upload.
+            self._program_cache.substitute = FACE_SHADERS
+            try:
+                return super()._get_primitive_program(primitive, flags | RenderFlags.FLAT, program_flags)
+            finally:
+                self._program_cache.substitute = None
         # Unlit primitives get the flat shader inside a lit pass, so the floor shows its
         # exact colours (and the background's) under any lights, and weight maps theirs.
         if id(primitive) in self.unlit and not flags & RenderFlags.DEPTH_ONLY:
@@ -87,6 +110,8 @@ class Renderer(pyrender.renderer.Renderer):
         return super()._get_primitive_program(primitive, flags, program_flags)
 
     def _bind_and_draw_primitive(self, primitive, pose, program, flags):
+        if self.labelling and id(primitive) in self.face_offsets:
+            program.set_uniform("face_offset", self.face_offsets[id(primitive)])
         if id(primitive) not in self.in_front:
             return super()._bind_and_draw_primitive(primitive, pose, program, flags)
         # Depth squeezed into the front thousandth of the range: drawn over everything
@@ -165,6 +190,22 @@ class OffscreenRenderer(pyrender.OffscreenRenderer):
     def make_current(self) -> None:
         """Make the context current, as GL calls outside ``render_offscreen`` need."""
         self._platform.make_current()
+
+    @contextlib.contextmanager
+    def labelling(self, face_offsets: dict[int, int]):
+        """The face pass for the block (see ``Renderer``), drawn into the plain
+        framebuffer even under --antialias msaa: resolving samples would average the
+        colours that label faces."""
+        renderer = self._renderer
+        renderer._configure_main_framebuffer()
+        multisampled = renderer._main_fb_ms
+        renderer._main_fb_ms = renderer._main_fb
+        renderer.face_offsets, renderer.labelling = face_offsets, True
+        try:
+            yield
+        finally:
+            renderer._main_fb_ms = multisampled
+            renderer.labelling = False
 
     def render_offscreen(self, scene, flags=RenderFlags.NONE):
         """(colour (H, W, 3) uint8, None) of ``scene``: pyrender's own renderer into its
