@@ -33,7 +33,7 @@ import numpy as np
 
 from .colormap import dominant_joints
 from .errors import SkincliError, match_name
-from .files import make_folders, publish, remove_folders, temporary_beside
+from .files import make_folders, publish_folder, remove_folders, temporary_beside
 from .render import labels
 from .skinning import limit_influences
 
@@ -381,12 +381,7 @@ class AnnotationWriter:
                      "annotations": [annotation for _, annotation in images],
                      "categories": [annotator.keypoint_category()]}
         (self.temporary / KEYPOINTS_FILE).write_text(json.dumps(keypoints) + "\n")
-        if not self.folder.exists():
-            publish(self.temporary, self.folder)
-        else:
-            for file in sorted(self.temporary.iterdir()):
-                os.replace(file, self.folder / file.name)
-            self.temporary.rmdir()
+        publish_folder(self.temporary, self.folder)
 
     def abort(self) -> None:
         if self._encoder is not None:

@@ -48,6 +48,19 @@ def publish(temporary, target) -> None:
     os.replace(temporary, target)
 
 
+def publish_folder(temporary, folder) -> None:
+    """Put a finished temporary folder in place of ``folder``: renamed when ``folder``
+    does not exist, else its files moved in one by one (other files there are left
+    alone) and the temporary folder removed."""
+    temporary, folder = Path(temporary), Path(folder)
+    if not folder.exists():
+        os.replace(temporary, folder)
+        return
+    for file in sorted(temporary.iterdir()):
+        os.replace(file, folder / file.name)
+    temporary.rmdir()
+
+
 def atomic_write_bytes(path, data: bytes) -> None:
     """``data`` into ``path``, whole or not at all."""
     with atomic_stream(path) as stream:

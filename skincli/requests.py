@@ -361,16 +361,6 @@ def parse_include(text) -> tuple[str, ...]:
     return names
 
 
-def parse_seed(text) -> int:
-    try:
-        seed = int(text)
-    except ValueError:
-        raise ValueError(f"{text!r}: expected a whole number") from None
-    if seed < 0:
-        raise ValueError(f"{text!r}: must be 0 or more")
-    return seed
-
-
 def parse_jobs(text) -> int | str:
     """'auto' or a positive whole number of processes."""
     if text is None or str(text).strip().lower() == "auto":
@@ -387,4 +377,4 @@ def parse_jobs(text) -> int | str:
 __all__ = ["RigSource", "Timing", "Look", "Skinning", "Annotations", "Variation", "Jitter",
            "validate_look", "RenderRequest", "WeightsRequest", "CompareRequest", "ExportRequest",
            "RequestError", "REQUESTS", "replace", "parse_size", "parse_color", "parse_antialias",
-           "parse_fps", "parse_jobs", "parse_include", "parse_seed", "parse_jitter"]
+           "parse_fps", "parse_jobs", "parse_include", "parse_jitter"]

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import SkincliError
-from .files import atomic_write_bytes, make_folders, remove_folders, temporary_beside
+from .files import atomic_write_bytes, make_folders, publish_folder, remove_folders, temporary_beside
 from .files import check_writable as check_paths
 
 VIDEO_SUFFIXES = (".mp4",)
@@ -339,12 +339,7 @@ class SequenceWriter(FrameWriter):
             raise SkincliError("no frames to write", self.folder, code="OUTPUT_EMPTY")
         encoder, self._encoder = self._encoder, None
         encoder.finish()
-        if not self.folder.exists():
-            os.replace(self.temporary, self.folder)
-            return
-        for file in sorted(self.temporary.iterdir()):
-            os.replace(file, self.folder / file.name)
-        self.temporary.rmdir()
+        publish_folder(self.temporary, self.folder)
 
     def abort(self) -> None:
         if self._encoder is not None:

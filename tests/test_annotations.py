@@ -240,6 +240,7 @@ def test_keypoints_json_has_cocos_fields(tmp_path):
         assert w > 0 and h > 0 and annotation["area"] <= w * h and annotation["iscrowd"] == 0
 
 
+@pytest.mark.slow
 def test_annotations_are_the_same_files_with_two_jobs(tmp_path):
     """Frames drawn by two worker processes give the bytes of one process's."""
     common = ["--frames", "0:40", "--fps", "24", "--size", "96x64", "--seed", "5"]
