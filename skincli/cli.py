@@ -103,6 +103,9 @@ def main(argv=None) -> int:
         click.echo("skincli: interrupted", err=True)
         return 130
     except Exception as error:  # still one line: an I/O failure, or a bug in skincli
+        if INTERRUPTED.is_set():  # the interrupt, wrapped by Python (e.g. inside __set_name__ during an import)
+            click.echo("skincli: interrupted", err=True)
+            return 130
         if debug:
             raise
         click.echo(_unexpected(error), err=True)

@@ -170,6 +170,29 @@ def test_an_interrupt_a_library_swallowed_is_raised_at_the_next_step():
     assert progress.done == 1
 
 
+def test_an_interrupt_python_wrapped_in_another_error_is_still_an_interrupt(capsys, monkeypatch):
+    """Ctrl-C inside a class body being built during an import reaches skincli as a
+    RuntimeError ("Error calling __set_name__"); the flag the handler set decides."""
+    from skincli import run
+    from skincli.cli import main
+    from skincli.progress import INTERRUPTED
+
+    def interrupted_import(*args, **kwargs):
+        INTERRUPTED.set()
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as interrupt:
+            raise RuntimeError("Error calling __set_name__") from interrupt
+
+    monkeypatch.setattr(run, "load_rig", interrupted_import)
+    try:
+        status = main(["inspect", str(ARM)])
+    finally:
+        INTERRUPTED.clear()
+    assert status == 130
+    assert capsys.readouterr().err.splitlines() == ["skincli: interrupted"]
+
+
 def catches_sigterm(pid: int) -> bool:
     """Whether the process has a handler for SIGTERM (its SigCgt mask in /proc)."""
     try:
