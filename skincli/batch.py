@@ -563,7 +563,8 @@ def assemble_task(spec: TaskSpec, count: int, fps: float, output: str) -> dict:
         expected = stop
     if expected != count:
         raise RuntimeError(f"the parts hold {expected} of {count} frames")
-    with open_writer(output, fps, count) as writer:
+    encoding = getattr(spec.request, "encoding", None)  # --crf / --quality of a video job
+    with open_writer(output, fps, count, encoding and encoding.crf_of(output)) as writer:
         for path in parts:
             for frame in np.load(path, mmap_mode="r"):
                 writer.write(np.ascontiguousarray(frame))

@@ -4,7 +4,8 @@ Each command parses its options into one of these (``RenderRequest``, ``WeightsR
 ``CompareRequest``, ``ExportRequest``); the pipeline (``skincli.run``) and ``skincli batch``
 consume requests and never see click (ozz-animation's jobs: a plain struct, validated,
 then run). A batch row is parsed into the same request by the same command's parser,
-so a job means exactly what the command means.
+so a job means exactly what the command means. ``SheetRequest`` and ``PlotRequest``
+are those of ``skincli sheet`` and ``skincli plot``.
 
 ``Look`` (the pictures' size, camera, background, floor, backend, antialiasing) is
 ``render.look.Look``. The values are already parsed (a size is a (W, H) pair, a colour
@@ -26,6 +27,12 @@ MODES = ("skin", "bind", "skeleton", "weights", "distortion")
 SKINNING = ("lbs", "dqs", "cor")
 INTERPOLATIONS = ("linear", "step")
 WEIGHT_VIEWS = ("bone", "dominant", "influences")
+QUALITIES = ("high", "medium", "low")
+SHEET_MODES = ("skin", "skeleton", "weights", "distortion")
+PLOT_COMPONENTS = ("euler", "quaternion")
+PLOT_SUFFIXES = (".png", ".svg")
+# Cells of a contact sheet, and pixels along each of its sides, at most.
+SHEET_LIMITS = (400, 16384)
 # Job lists give flags as yes/no: for --antialias those mean fxaa/off.
 ANTIALIAS_WORDS = {"true": "fxaa", "yes": "fxaa", "on": "fxaa", "1": "fxaa",
                    "false": "off", "no": "off", "none": "off", "0": "off"}
@@ -115,6 +122,11 @@ def validate_look(look: Look) -> None:
     _choice("--antialias", look.antialias, ANTIALIAS)
     if look.distance is not None and not look.distance > 0:
         raise RequestError("--distance", "must be positive")
+    if look.hud_text is not None:
+        try:
+            parse_hud_text(look.hud_text)
+        except ValueError as error:
+            raise RequestError("--hud-text", str(error)) from None
 
 
 @dataclass(frozen=True)
@@ -128,6 +140,41 @@ class Skinning:
         _choice("--skinning", self.method, SKINNING)
         if self.max_influences is not None and self.max_influences < 1:
             raise RequestError("--max-influences", "must be at least 1")
+
+
+@dataclass(frozen=True)
+class Encoding:
+    """How hard a video is compressed: ``crf`` (the codec's constant rate factor) or a
+    named ``quality`` (``write.QUALITY_CRF`` per codec); neither: the writer's default."""
+
+    crf: int | None = None
+    quality: str | None = None
+
+    def validate(self, output: str) -> None:
+        from .write import CRF_RANGES, video_codec
+
+        if self.crf is not None and self.quality is not None:
+            raise RequestError("--crf", "give --crf or --quality, not both")
+        if self.crf is None and self.quality is None:
+            return
+        option = "--crf" if self.crf is not None else "--quality"
+        codec = video_codec(output)
+        if codec is None:
+            raise RequestError(option, "only .mp4 and .webm outputs are compressed so")
+        if self.quality is not None:
+            _choice("--quality", self.quality, QUALITIES)
+            return
+        low, high = CRF_RANGES[codec]
+        if not (isinstance(self.crf, int) and low <= self.crf <= high):
+            raise RequestError("--crf", f"must be {low}..{high} for {codec}")
+
+    def crf_of(self, output: str) -> int | None:
+        """The CRF to encode ``output`` at, or None for the writer's default."""
+        from .write import QUALITY_CRF, video_codec
+
+        if self.crf is not None or self.quality is None:
+            return self.crf
+        return QUALITY_CRF[video_codec(output)][self.quality]
 
 
 # ---------------------------------------------------------------- the requests
@@ -147,11 +194,13 @@ class RenderRequest:
     look: Look = field(default_factory=Look)
     output: str = "cat.mp4"
     jobs: int | str = "auto"
+    encoding: Encoding = field(default_factory=Encoding)
 
     def validate(self) -> "RenderRequest":
         _choice("--mode", self.mode, MODES)
         _validate_parts(self)
         _jobs(self.jobs)
+        self.encoding.validate(self.output)
         return self
 
 
@@ -170,12 +219,14 @@ class WeightsRequest:
     skinning: Skinning = field(default_factory=Skinning)
     look: Look = field(default_factory=Look)
     output: str = "cat-weights.png"
+    encoding: Encoding = field(default_factory=Encoding)
 
     def validate(self) -> "WeightsRequest":
         _choice("view", self.view, WEIGHT_VIEWS)
         if (self.view == "bone") != (self.bone is not None):
             raise RequestError("--bone", "give a bone exactly for the one-bone view")
         _validate_parts(self)
+        self.encoding.validate(self.output)
         return self
 
     @property
@@ -196,6 +247,7 @@ class CompareRequest:
     max_influences: int | None = None
     look: Look = field(default_factory=Look)
     output: str = "cat-compare.mp4"
+    encoding: Encoding = field(default_factory=Encoding)
 
     def validate(self) -> "CompareRequest":
         if not self.methods or len(set(self.methods)) != len(self.methods):
@@ -206,6 +258,86 @@ class CompareRequest:
         Skinning(self.methods[0], self.max_influences).validate()
         self.timing.validate()
         validate_look(self.look)
+        self.encoding.validate(self.output)
+        return self
+
+
+@dataclass(frozen=True)
+class SheetRequest:
+    """``skincli sheet``: frames of one clip on one picture, in a grid of cells of
+    ``look.size`` (a caption band naming the key frame, then the picture), all under one
+    camera. grid: (columns, rows), either None to choose (``sheet.grid_of``); methods:
+    one row per skinning method, the same frames in the columns; () for one row after
+    another of ``skinning.method``."""
+
+    rig: RigSource = field(default_factory=RigSource)
+    timing: Timing = field(default_factory=Timing)
+    grid: tuple[int | None, int | None] = (None, None)
+    methods: tuple[str, ...] = ()
+    mode: str = "skin"
+    skeleton: bool = False
+    skinning: Skinning = field(default_factory=Skinning)
+    look: Look = field(default_factory=Look)
+    output: str = "cat-sheet.png"
+
+    def validate(self) -> "SheetRequest":
+        _choice("--mode", self.mode, SHEET_MODES)
+        if self.methods:
+            _methods(self.methods)
+        columns, rows = self.grid
+        if any(n is not None and n < 1 for n in self.grid):
+            raise RequestError("--grid", "needs at least one column and one row")
+        if self.methods and rows not in (None, len(self.methods)):
+            raise RequestError("--grid", f"with --methods the rows are the {len(self.methods)} "
+                               "methods: give COLUMNS alone")
+        cells, side = SHEET_LIMITS
+        if columns and rows and columns * rows > cells:
+            raise RequestError("--grid", f"at most {cells} cells")
+        if columns and columns * self.look.size[0] > side:
+            raise RequestError("--grid", f"the sheet would be wider than {side} pixels")
+        if not str(self.output).lower().endswith(".png"):
+            raise RequestError("--output", "a contact sheet is one .png")
+        _validate_parts(self)
+        return self
+
+
+@dataclass(frozen=True)
+class PlotRequest:
+    """``skincli plot``: per joint of ``joints``, its rotation away from the rest pose
+    over the clip (and ``components``: "euler" angles, "quaternion" components), its
+    translation's components when animated; keys marked, the curve between them
+    sampled under each of ``interpolations`` (None: each channel's own). frames: a key
+    frame range START:STOP to show (None: the whole clip); size (W, H) pixels (None: by
+    the number of joints); output .png or .svg."""
+
+    rig: RigSource = field(default_factory=RigSource)
+    joints: tuple[str, ...] = ()
+    animation: str = "0"
+    interpolations: tuple[str | None, ...] = (None,)
+    components: tuple[str, ...] = ()
+    frames: str | None = None
+    size: tuple[int, int] | None = None
+    output: str = "curves.png"
+
+    def validate(self) -> "PlotRequest":
+        if not self.joints:
+            raise RequestError("--joints", "name at least one joint")
+        if not self.interpolations or len(set(self.interpolations)) != len(self.interpolations):
+            raise RequestError("--interp", "give each interpolation once")
+        for interpolation in self.interpolations:
+            if interpolation is not None:
+                _choice("--interp", interpolation, INTERPOLATIONS)
+        for component in self.components:
+            _choice("--components", component, PLOT_COMPONENTS)
+        if self.frames is not None:
+            try:
+                parse_frame_range(self.frames)
+            except ValueError as error:
+                raise RequestError("--frames", str(error)) from None
+        if self.size is not None:
+            validate_look(Look(size=self.size))
+        if not str(self.output).lower().endswith(PLOT_SUFFIXES):
+            raise RequestError("--output", f"a plot is a {' or '.join(PLOT_SUFFIXES)} file")
         return self
 
 
@@ -234,13 +366,20 @@ class ExportRequest:
 
 
 REQUESTS = {"render": RenderRequest, "weights": WeightsRequest, "compare": CompareRequest,
-            "export": ExportRequest}
+            "export": ExportRequest, "sheet": SheetRequest, "plot": PlotRequest}
 
 
 def _validate_parts(request) -> None:
     request.timing.validate()
     request.skinning.validate()
     validate_look(request.look)
+
+
+def _methods(methods) -> None:
+    if not methods or len(set(methods)) != len(methods):
+        raise RequestError("--methods", "give each method once")
+    for method in methods:
+        _choice("--methods", method, SKINNING)
 
 
 def _choice(option: str, value, choices) -> None:
@@ -311,6 +450,49 @@ def parse_jobs(text) -> int | str:
     return count
 
 
+def parse_hud_text(text: str) -> str:
+    """A --hud-text label, checked: only the fields ``render.burnin.FIELDS``."""
+    from .render.burnin import check_label
+
+    check_label(str(text))
+    return str(text)
+
+
+def parse_grid(text) -> tuple[int | None, int | None]:
+    """'4x2' -> (4, 2) columns and rows; '4' -> (4, None)."""
+    parts = str(text).lower().split("x")
+    try:
+        numbers = [int(part) for part in parts]
+    except ValueError:
+        numbers = []
+    if len(numbers) not in (1, 2) or min(numbers) < 1:
+        raise ValueError(f"{text!r}: expected COLUMNSxROWS such as 4x2, or COLUMNS")
+    return numbers[0], numbers[1] if len(numbers) == 2 else None
+
+
+def parse_frame_range(text) -> tuple[float, float]:
+    """'12:36' -> (12.0, 36.0): key frames from START to STOP."""
+    from .timeline import parse_frames
+
+    explicit, span = parse_frames(str(text))
+    if span is None:
+        raise ValueError(f"{text!r}: expected a range START:STOP of key frames")
+    return span
+
+
+def parse_list(text, choices, name: str) -> tuple[str, ...]:
+    """'a,b' -> ('a', 'b'), each one of ``choices``, none twice."""
+    items = tuple(part.strip().lower() for part in str(text).split(",") if part.strip())
+    unknown = [item for item in items if item not in choices]
+    if not items or unknown:
+        raise ValueError(f"{text!r}: expected a comma-separated list of {', '.join(choices)}")
+    if len(set(items)) != len(items):
+        raise ValueError(f"{text!r}: a {name} is listed twice")
+    return items
+
+
 __all__ = ["RigSource", "Timing", "Look", "Skinning", "validate_look", "RenderRequest", "WeightsRequest",
-           "CompareRequest", "ExportRequest", "RequestError", "REQUESTS", "replace",
-           "parse_size", "parse_color", "parse_antialias", "parse_fps", "parse_jobs"]
+           "CompareRequest", "ExportRequest", "SheetRequest", "PlotRequest", "Encoding",
+           "RequestError", "REQUESTS", "replace", "parse_size", "parse_color", "parse_antialias",
+           "parse_fps", "parse_jobs", "parse_hud_text", "parse_grid", "parse_frame_range",
+           "parse_list"]

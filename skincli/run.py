@@ -121,11 +121,14 @@ def check_output(output: str) -> None:
     check_writable(output, 1 if str(output).lower().endswith(".png") else 2)
 
 
-def write_frames(images, output: str, rate: float, count: int, context: Context, what: str = ""):
-    """Stream ``count`` pictures into ``output`` with a progress bar; say where they went."""
+def write_frames(images, output: str, rate: float, count: int, context: Context, what: str = "",
+                 encoding=None):
+    """Stream ``count`` pictures into ``output`` with a progress bar; say where they went.
+    encoding: a video's ``requests.Encoding`` (None: the codec's default)."""
     from .write import open_writer
 
-    writer = open_writer(output, rate, count)  # bad output names fail before rendering
+    crf = None if encoding is None else encoding.crf_of(output)
+    writer = open_writer(output, rate, count, crf)  # bad output names fail before rendering
     progress = Progress(count, "frames", context.quiet or count < 2)
     size = None
     with writer, contextlib.closing(iter(images)) as frames:
@@ -172,7 +175,8 @@ def render_setup(request: RenderRequest, rig, context: Context) -> Setup:
                        mesh=mode != "skeleton")
     style = render_style(rig, mode, request.skeleton, request.skinning.max_influences,
                          request.look.size, request.look.background)
-    return Setup(Poser(rig, posing, len(times.times)), times, style)
+    poser = Poser(rig, posing, len(times.times))
+    return Setup(poser, times, with_burnin(style, request.look, poser, times))
 
 
 def weights_setup(request: WeightsRequest, rig, context: Context) -> Setup:
@@ -185,7 +189,26 @@ def weights_setup(request: WeightsRequest, rig, context: Context) -> Setup:
     posing = posing_of(times, request.timing, request.skinning, bind=still)
     style = weights_style(rig, request.view, request.bone, request.skinning.max_influences,
                           request.look.size, request.look.background, request.skeleton, request.flat)
-    return Setup(Poser(rig, posing, len(times.times)), times, style)
+    poser = Poser(rig, posing, len(times.times))
+    return Setup(poser, times, with_burnin(style, request.look, poser, times))
+
+
+def with_burnin(style, look, poser: Poser, times: Times):
+    """``style`` with the burn-in band ``look.hud``/``look.hud_text`` ask for (else as
+    it is): the rig's name, the clip, the method where a mesh is skinned, the rate."""
+    from dataclasses import replace
+
+    from .render.burnin import Burnin
+
+    if not look.hud and look.hud_text is None:
+        return style
+    posing = poser.posing
+    clip = times.animation or ("bind pose" if posing.bind else "default pose")
+    skinned = poser.deformer is not None
+    burnin = Burnin(Path(str(poser.rig.source or "rig")).stem, clip, posing.method, times.rate,
+                    METHOD_LABELS[posing.method][1] if skinned else None,
+                    posing.max_influences if skinned else None, look.hud, look.hud_text)
+    return replace(style, burnin=burnin)
 
 
 SETUPS = {RenderRequest: render_setup, WeightsRequest: weights_setup}
@@ -206,7 +229,7 @@ def render(request: RenderRequest, context: Context = Context()) -> None:
         prepare_render_workers(request.look.backend)
     plan = setup.plan(request.look, keep=workers == 1)
     write_frames(frames_in_order(setup.poser, plan, workers), request.output, setup.times.rate,
-                 count, context)
+                 count, context, encoding=request.encoding)
 
 
 def weights(request: WeightsRequest, context: Context = Context()) -> None:
@@ -218,7 +241,7 @@ def weights(request: WeightsRequest, context: Context = Context()) -> None:
     setup = weights_setup(request, load_rig(request.rig, context), context)
     plan = setup.plan(request.look)
     write_frames(render_frames(setup.poser, plan), request.output, setup.times.rate, len(plan),
-                 context)
+                 context, encoding=request.encoding)
 
 
 # ---------------------------------------------------------------- compare
@@ -251,7 +274,8 @@ def compare(request: CompareRequest, context: Context = Context()) -> None:
     fits = [framing_points(p, times.times, look, look.size[0] / look.size[1], keep=True,
                            budget=KEEP_BYTES // len(posers)) for p in posers]
     points = np.concatenate([points for points, _ in fits])
-    plans = [plan_render(p, times.times, look, style, points=points) for p in posers]
+    plans = [plan_render(p, times.times, look, with_burnin(style, look, p, times), points=points)
+             for p in posers]
     if all(kept is not None for _, kept in fits):
         for plan, (_, kept) in zip(plans, fits):
             plan.frames = kept
@@ -264,7 +288,7 @@ def compare(request: CompareRequest, context: Context = Context()) -> None:
     height, width = template.shape[:2]
     panels = f"{len(posers)} panels of {size[0]}x{size[1]} ({width}x{height})"
     write_frames(_panel_grids(posers, plans, template, size), request.output, times.rate,
-                 len(times.times), context, panels)
+                 len(times.times), context, panels, request.encoding)
 
 
 def _panel_grids(posers, plans, template, size):

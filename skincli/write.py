@@ -1,6 +1,7 @@
 """Frame writers, chosen by the output path:
 
     cat.mp4            H.264 video, yuv420p (plays in browsers), even dimensions
+    cat.webm           VP9 video, yuv420p, for the web (the same ffmpeg, libvpx-vp9)
     cat.gif            animated GIF, looping
     frames/%04d.png    one PNG per frame; a folder (``frames/``) means frames/%04d.png
     pose.png           a single PNG, when exactly one frame is asked for
@@ -29,7 +30,14 @@ from .errors import SkincliError
 from .files import atomic_write_bytes, make_folders, remove_folders, temporary_beside
 from .files import check_writable as check_paths
 
-VIDEO_SUFFIXES = (".mp4",)
+VIDEO_SUFFIXES = (".mp4", ".webm")
+# Constant rate factors by codec (its kind): the range each takes, the default, and the
+# --quality names. The scales differ: on the cat's walk VP9 at 31 keeps about what x264
+# keeps at 18 (43.1 against 43.6 dB) in 62% of the bytes (README, Video for the web).
+CRF_RANGES = {"mp4": (0, 51), "webm": (0, 63)}
+DEFAULT_CRF = {"mp4": 18, "webm": 31}
+QUALITY_CRF = {"mp4": {"high": 18, "medium": 23, "low": 28},
+               "webm": {"high": 31, "medium": 36, "low": 42}}
 PATTERN = re.compile(r"%0?\d*d")
 
 
@@ -46,7 +54,7 @@ def output_kind(path, frame_count: int) -> str:
     if text.endswith(("/", os.sep)) or Path(text).is_dir() or suffix == "":
         return "sequence"
     if suffix in VIDEO_SUFFIXES:
-        return "mp4"
+        return suffix[1:]
     if suffix == ".gif":
         return "gif"
     if suffix == ".png":
@@ -55,17 +63,23 @@ def output_kind(path, frame_count: int) -> str:
                                "(frames/%04d.png), a folder, a .gif or an .mp4, or pick one "
                                "frame with --frames N", text, code="OUTPUT_FORMAT")
         return "png"
-    raise SkincliError(f"unknown output type {suffix!r}: use .mp4, .gif, .png, "
+    raise SkincliError(f"unknown output type {suffix!r}: use .mp4, .webm, .gif, .png, "
                        "a frames/%04d.png pattern or a folder", text, code="OUTPUT_FORMAT")
+
+
+def video_codec(path) -> str | None:
+    """"mp4" or "webm" for a video output's path, else None."""
+    suffix = Path(str(path)).suffix.lower()
+    return suffix[1:] if suffix in VIDEO_SUFFIXES else None
 
 
 def check_writable(path, frame_count: int) -> str:
     """The output kind of ``path``, after refusing (before any work) outputs that cannot
-    be written (``files.check_writable``) and, for .mp4, an ffmpeg that does not run."""
+    be written (``files.check_writable``) and, for a video, an ffmpeg that does not run."""
     kind = output_kind(path, frame_count)
     target = SequenceWriter.folder_of(path) / "frame" if kind == "sequence" else Path(path)
     check_paths([target])
-    if kind == "mp4":
+    if kind in CRF_RANGES:
         check_ffmpeg()
     return kind
 
@@ -85,16 +99,19 @@ def check_ffmpeg() -> str:
         problem = problem[-1] if problem else f"exit status {run.returncode}"
     except (OSError, RuntimeError, subprocess.TimeoutExpired) as error:
         exe, problem = os.environ.get("IMAGEIO_FFMPEG_EXE", "ffmpeg"), str(error)
-    raise SkincliError(f"cannot run ffmpeg ({exe}: {problem}); MP4 needs the ffmpeg that "
+    raise SkincliError(f"cannot run ffmpeg ({exe}: {problem}); MP4 and WebM need the ffmpeg that "
                        "imageio-ffmpeg installs (pip install imageio-ffmpeg) or one named by "
                        "IMAGEIO_FFMPEG_EXE; .gif and .png outputs work without it",
                        code="FFMPEG_MISSING")
 
 
-def open_writer(path, fps: float, frame_count: int) -> "FrameWriter":
+def open_writer(path, fps: float, frame_count: int, crf: int | None = None) -> "FrameWriter":
+    """The writer for ``path``; ``crf``: a video's constant rate factor (None: the
+    codec's DEFAULT_CRF), ignored by picture outputs."""
     kind = output_kind(path, frame_count)
-    writer = {"mp4": Mp4Writer, "gif": GifWriter, "sequence": SequenceWriter,
-              "png": PngWriter}[kind]
+    if kind in CRF_RANGES:
+        return {"mp4": Mp4Writer, "webm": WebmWriter}[kind](path, fps, frame_count, crf)
+    writer = {"gif": GifWriter, "sequence": SequenceWriter, "png": PngWriter}[kind]
     return writer(path, fps, frame_count)
 
 
@@ -155,23 +172,30 @@ ENCODER_PRESET = "veryfast"
 class Mp4Writer(FrameWriter):
     """H.264 through imageio-ffmpeg's ffmpeg, which encodes in its own process while
     frames render. yuv420p halves the chroma resolution, so odd sizes are padded by one
-    pixel (the edge repeated)."""
+    pixel (the edge repeated). crf: the constant rate factor (None: DEFAULT_CRF)."""
 
-    def __init__(self, path, fps, frame_count):
+    kind = "mp4"
+
+    def __init__(self, path, fps, frame_count, crf: int | None = None):
         super().__init__(path, fps, frame_count)
         self.temporary = temporary_beside(self.target, self.target.suffix)
+        self.crf = DEFAULT_CRF[self.kind] if crf is None else int(crf)
         self._encoder = None
+
+    def codec(self) -> tuple[str, list[str]]:
+        """ffmpeg's encoder and its output options."""
+        return "libx264", ["-crf", str(self.crf), "-preset", ENCODER_PRESET, "-movflags", "+faststart"]
 
     def _start(self) -> None:
         import imageio_ffmpeg
 
         self._created = make_folders([self.target.parent])
         width, height = (n + n % 2 for n in self.size)
+        codec, options = self.codec()
         self._encoder = imageio_ffmpeg.write_frames(
-            str(self.temporary), (width, height), fps=self.fps, codec="libx264",
+            str(self.temporary), (width, height), fps=self.fps, codec=codec,
             pix_fmt_in="rgb24", pix_fmt_out="yuv420p", quality=None, macro_block_size=1,
-            ffmpeg_log_level="error",
-            output_params=["-crf", "18", "-preset", ENCODER_PRESET, "-movflags", "+faststart"])
+            ffmpeg_log_level="error", output_params=options)
         self._encoder.send(None)
 
     def _write(self, frame) -> None:
@@ -195,6 +219,22 @@ class Mp4Writer(FrameWriter):
                 pass
             self._encoder = None
         self.temporary.unlink(missing_ok=True)
+
+
+class WebmWriter(Mp4Writer):
+    """VP9 in WebM through the same ffmpeg (libvpx-vp9), yuv420p: constant quality
+    (``-b:v 0`` makes the CRF the only target), libvpx's "good" deadline at speed 4 with
+    row threading: about 35 ms a 640x480 frame, beside the renderer's 26."""
+
+    kind = "webm"
+
+    def codec(self) -> tuple[str, list[str]]:
+        return "libvpx-vp9", ["-crf", str(self.crf), "-b:v", "0", "-deadline", "good",
+                              "-cpu-used", str(VP9_SPEED), "-row-mt", "1"]
+
+
+# libvpx-vp9's speed (0 slowest, best; 8 fastest).
+VP9_SPEED = 4
 
 
 class EncodingThread:

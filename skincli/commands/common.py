@@ -84,7 +84,7 @@ def max_influences_option(command):
 
 def look_options(command):
     """--size, --camera, --azimuth, --elevation, --distance, --orbit, --background,
-    --floor, --backend, --antialias."""
+    --floor, --backend, --antialias, --camera-follow, --hud, --hud-text."""
     return _decorate(command, [
         click.option("--size", default="640x480", show_default=True, metavar="WxH",
                      callback=_parsing(requests.parse_size), help="Picture size in pixels."),
@@ -108,6 +108,35 @@ def look_options(command):
                      help="Smooth edges. fxaa: a filter over each picture (about 4 ms at "
                      "640x480); msaa: 4x multisampling, the most exact (in software about 2x "
                      "the render time for the cat, 3x for dense meshes); off."),
+        *review_options,
+    ])
+
+
+# --camera-follow, --hud, --hud-text: part of the look (render.look.Look), so every
+# command with the look options takes them, and so does a batch column.
+review_options = [
+    click.option("--camera-follow", "camera_follow", is_flag=True,
+                 help="Follow the character: the view direction stays, the distance is fitted "
+                 "to the character alone and the camera moves along the root's smoothed "
+                 "horizontal path, the floor grid and shadow sliding under it."),
+    click.option("--hud", is_flag=True,
+                 help="Burn a text band into each frame: rig, clip, method (and "
+                 "--max-influences), rate, frame number and clip time."),
+    click.option("--hud-text", metavar="TEXT", callback=_parsing(requests.parse_hud_text),
+                 help="A free label in the band, with fields {rig} {clip} {frame} {time:.2f} "
+                 "{method} filled in per frame (with or without --hud)."),
+]
+
+
+def video_options(command):
+    """--crf and --quality: how hard .mp4 and .webm outputs are compressed."""
+    return _decorate(command, [
+        click.option("--crf", type=int, metavar="N",
+                     help="Constant rate factor of .mp4 (H.264: 0-51, default 18) and .webm "
+                     "(VP9: 0-63, default 31) outputs: lower is better and larger."),
+        click.option("--quality", type=click.Choice(requests.QUALITIES),
+                     help="A named --crf for either codec: high (the default: 18 for .mp4, 31 "
+                     "for .webm), medium (23, 36) or low (28, 42)."),
     ])
 
 
@@ -143,7 +172,12 @@ def look(params: dict) -> requests.Look:
     return requests.Look(params["size"], params["view_name"], params.get("azimuth"),
                          params.get("elevation"), params.get("distance"), bool(params.get("orbit")),
                          params["background"], params["floor"], params["backend"],
-                         params["antialias"])
+                         params["antialias"], follow=bool(params.get("camera_follow")),
+                         hud=bool(params.get("hud")), hud_text=params.get("hud_text"))
+
+
+def encoding(params: dict) -> requests.Encoding:
+    return requests.Encoding(params.get("crf"), params.get("quality"))
 
 
 def default_output(rig, suffix: str) -> str:

@@ -12,8 +12,9 @@ from __future__ import annotations
 
 import click
 
-from .common import (clip_options, default_output, look, look_options, max_influences_option,
-                     rig_options, rig_source, run_request, timing)
+from .common import (clip_options, default_output, encoding, look, look_options,
+                     max_influences_option, rig_options, rig_source, run_request, timing,
+                     video_options)
 
 
 def _parse_methods(ctx, param, value):
@@ -35,7 +36,8 @@ def request_of(params: dict):
 
     return CompareRequest(rig_source(params), params["methods"], timing(params), params["mode"],
                           bool(params["show_skeleton"]), params.get("max_influences"), look(params),
-                          params.get("output") or default_output(params.get("rig"), "-compare.mp4"))
+                          params.get("output") or default_output(params.get("rig"), "-compare.mp4"),
+                          encoding(params))
 
 
 @click.command("compare")
@@ -50,9 +52,10 @@ def request_of(params: dict):
               help="Draw the skeleton over the mesh (seen through it).")
 @max_influences_option
 @look_options
+@video_options
 @click.option("-o", "--output", metavar="OUT",
-              help="OUT.mp4, OUT.gif, a frames/%04d.png pattern, a folder, or one .png for one "
-              "frame. Default: <rig>-compare.mp4 here (cat-compare.mp4 for the bundled cat).")
+              help="OUT.mp4, OUT.webm, OUT.gif, a frames/%04d.png pattern, a folder, or one .png "
+              "for one frame. Default: <rig>-compare.mp4 here (cat-compare.mp4 for the bundled cat).")
 @click.pass_context
 def compare_command(ctx, **params):
     """Render one clip with several skinning methods side by side.

@@ -5,8 +5,9 @@ from __future__ import annotations
 
 import click
 
-from .common import (clip_options, default_output, jobs_option, look, look_options, rig_options,
-                     rig_source, run_request, skinning, skinning_options, timing)
+from .common import (clip_options, default_output, encoding, jobs_option, look, look_options,
+                     rig_options, rig_source, run_request, skinning, skinning_options, timing,
+                     video_options)
 
 
 def request_of(params: dict):
@@ -16,7 +17,7 @@ def request_of(params: dict):
     return RenderRequest(rig_source(params), timing(params), params["mode"],
                          bool(params["show_skeleton"]), skinning(params), look(params),
                          params.get("output") or default_output(params.get("rig"), ".mp4"),
-                         params.get("jobs", "auto"))
+                         params.get("jobs", "auto"), encoding(params))
 
 
 @click.command("render")
@@ -34,9 +35,10 @@ def request_of(params: dict):
 @skinning_options
 @look_options
 @jobs_option
+@video_options
 @click.option("-o", "--output", metavar="OUT",
-              help="OUT.mp4, OUT.gif, a frames/%04d.png pattern, a folder, or one .png for one "
-              "frame. Default: <rig>.mp4 here (cat.mp4 for the bundled cat).")
+              help="OUT.mp4, OUT.webm, OUT.gif, a frames/%04d.png pattern, a folder, or one .png "
+              "for one frame. Default: <rig>.mp4 here (cat.mp4 for the bundled cat).")
 @click.pass_context
 def render_command(ctx, **params):
     """Render a clip offscreen to video or images.
@@ -47,6 +49,7 @@ def render_command(ctx, **params):
       skincli render fox.glb -a Run --skeleton -o run.gif
       skincli render --frames 12 --camera side -o pose.png
       skincli render --orbit --fps 60 --floor grid -o turntable.mp4
+      skincli render walk.bvh --camera-follow --floor grid --hud -o walk.webm
 
     The camera is fitted once to every requested frame, so nothing leaves the picture.
     RIG is a rig folder, a .glb/.gltf/.bvh/.fbx file or a bundled rig's name (cat,

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import click
 
-from .common import (clip_options, default_output, look, look_options, rig_options, rig_source,
-                     run_request, skinning, skinning_options, timing)
+from .common import (clip_options, default_output, encoding, look, look_options, rig_options,
+                     rig_source, run_request, skinning, skinning_options, timing, video_options)
 
 
 def request_of(params: dict):
@@ -31,7 +31,7 @@ def request_of(params: dict):
                                                     "-weights" + (".mp4" if animated else ".png"))
     return WeightsRequest(rig_source(params), view, params.get("bone"), params.get("show_skeleton"),
                           bool(params.get("flat")), timing(params), skinning(params), look(params),
-                          output)
+                          output, encoding(params))
 
 
 @click.command("weights")
@@ -47,8 +47,9 @@ def request_of(params: dict):
 @clip_options
 @skinning_options
 @look_options
+@video_options
 @click.option("-o", "--output", metavar="OUT",
-              help="A .png for one frame; .mp4, .gif, a frames/%04d.png pattern or a folder "
+              help="A .png for one frame; .mp4, .webm, .gif, a frames/%04d.png pattern or a folder "
               "for --frames. Default: <rig>-weights.png (or .mp4) here.")
 @click.pass_context
 def weights_command(ctx, **params):

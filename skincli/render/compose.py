@@ -1,6 +1,7 @@
 """Pictures made of pictures: panels side by side under caption bands (``compare``),
-with an optional strip at the right (a colour bar). Pure numpy on (H, W, 3) uint8
-frames; the panels come from ``draw.render_frames``."""
+with an optional strip at the right (a colour bar), and rows of them stacked into a
+contact sheet (``sheet``), with an optional column of row names at the left. Pure numpy
+on (H, W, 3) uint8 frames; the panels come from ``draw.render_frames``."""
 
 from __future__ import annotations
 
@@ -74,3 +75,42 @@ def edge_fade(width: int, share: float = 0.04):
     count = max(2, round(share * width))
     ramp = np.linspace(0.0, 1.0, count + 1)[1:, None].astype(np.float32) ** 0.8
     return [(slice(0, count), ramp), (slice(width - count, width), ramp[::-1])]
+
+
+def contact_sheet(rows: list, captions: list, size, background, columns: int,
+                  row_labels: list[str] | None = None) -> np.ndarray:
+    """(H, W, 3) uint8: a grid of cells of ``size`` (W, H), ``columns`` a row, each a
+    caption band over its picture (``rows``: lists of pictures of ``size`` less the
+    band; ``captions``: their captions, as ``grid_template`` takes them), built row by
+    row as ``compare``'s grids are; cells a short row lacks are left empty. row_labels:
+    a name for each row in a column at the left (the methods of a comparison)."""
+    strips = []
+    for pictures, labels in zip(rows, captions):
+        blank = columns - len(pictures)
+        template = grid_template(list(labels) + [("",)] * blank, size, background)
+        shown = tuple(pictures) + (filled(size[1] - label_height(size[1]), size[0], background),) * blank
+        strips.append(next(grids(template, size, [shown])))
+    picture = np.concatenate(strips, axis=0)
+    if row_labels:
+        picture = np.concatenate([row_header(row_labels, size[1], background), picture], axis=1)
+    return picture
+
+
+def row_header(labels: list[str], height: int, background) -> np.ndarray:
+    """(len(labels) * height, w, 3) uint8: each label centred beside its row's picture
+    (below the caption band), in the caption's type, as narrow as the longest allows."""
+    from PIL import Image, ImageDraw
+
+    from ..colormap import _font, _ink
+
+    band = label_height(height)
+    font = _font(max(8, round(0.62 * band)))
+    measure = ImageDraw.Draw(Image.new("RGB", (1, 1)))
+    width = round(max(measure.textlength(label, font=font) for label in labels) + 1.2 * band)
+    image = Image.new("RGB", (width, height * len(labels)),
+                      tuple(int(round(255 * c)) for c in background[:3]))
+    draw = ImageDraw.Draw(image)
+    for i, label in enumerate(labels):
+        middle = i * height + band + (height - band) / 2
+        draw.text((width / 2, middle), label, fill=_ink(background), font=font, anchor="mm")
+    return np.asarray(image)

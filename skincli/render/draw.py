@@ -7,7 +7,8 @@
 ``renderer_for`` sets up a ``gl.Renderer`` (one GL context: the mesh, the skeleton,
 the floor, the lens) for a plan; ``render_frames`` feeds it the plan's frames (the
 geometry kept from the fit, or posed again chunk by chunk), with each view's colours,
-legends and the facing shade of unlit views.
+legends, burn-in band and the facing shade of unlit views, and slides the floor under a
+camera that follows.
 """
 
 from __future__ import annotations
@@ -45,6 +46,8 @@ def render_frames(poser: Poser, plan: RenderPlan, renderer: Renderer | None = No
             for i in range(len(frames)):
                 camera = plan.shot.poses[frames.start + i]
                 renderer.set_camera(camera)
+                if plan.follow is not None:
+                    renderer.move_floor(plan.follow[frames.start + i])
                 shown = None if colors is None else colors[i]
                 if shown is not None and style.facing_shade and not style.lit:
                     shown = facing_shaded(shown, frames.positions[i], frames.normals[i],
@@ -56,6 +59,9 @@ def render_frames(poser: Poser, plan: RenderPlan, renderer: Renderer | None = No
                     image = widen(image, canvas)
                 for overlay in style.overlays:
                     overlay.apply(image)
+                if style.burnin is not None:
+                    style.burnin.apply(image, plan.first + frames.start + i, frames.times[i],
+                                       plan.render_size[0])
                 yield image
     finally:
         if own:

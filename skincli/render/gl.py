@@ -21,6 +21,8 @@ pyrender is imported when a Renderer is made, not when this module is: through
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from ..errors import SkincliError
@@ -176,6 +178,27 @@ class Renderer:
         self._floor_nodes = [self.scene.add(pr.Mesh([p])) for p in primitives]
         self._unlit.update(id(p) for p in primitives)
         self._shadow = dict(grid=grid, texture=shadow_texture)
+        # What move_floor slides each floor node by: whole grid cells, whole shadow texels.
+        self._floor_steps = ([grid_step(scale)] if kind == "grid" else []) + [grid.cell]
+        self._floor_grid = grid
+
+    def move_floor(self, offset) -> None:
+        """Slide the floor (x, z) ``offset`` from where set_floor laid it, under a camera
+        that follows: the grid by whole grid cells, so its lines stay where they are in
+        the world and the motion reads against them; the shadow's area by whole texels
+        (its texture then samples the same way in every frame), re-centred on the
+        character."""
+        if not self._floor_nodes:
+            return
+        offset = np.asarray(offset, dtype=np.float64)
+        for node, step in zip(self._floor_nodes, self._floor_steps):
+            shift = np.round(offset / step) * step
+            pose = np.eye(4)
+            pose[0, 3], pose[2, 3] = shift
+            self.scene.set_pose(node, pose)
+        grid = self._floor_grid
+        x, z = np.round(offset / grid.cell) * grid.cell
+        self._shadow["grid"] = replace(grid, origin=(grid.origin[0] + x, grid.origin[1] + z))
 
     def set_lens(self, shot: Shot) -> None:
         self._camera.yfov = shot.yfov

@@ -25,7 +25,11 @@ class Look:
     """size (W, H) pixels; the camera: a named view (``camera.VIEWS``), optional azimuth
     and elevation in degrees and distance in the rig's units (None: fitted), a turntable
     (orbit); background sRGB floats; floor shadow, grid or none; backend auto, osmesa or
-    egl; antialias fxaa, msaa or off."""
+    egl; antialias fxaa, msaa or off. follow: the camera follows the character's root
+    across the floor at a distance fitted to the character alone (``render.follow``);
+    hud: a burn-in band naming rig, clip, frame, time, rate and method; hud_text: a free
+    label in that band with {rig} {clip} {frame} {time} {method} fields
+    (``render.burnin``)."""
 
     size: tuple[int, int] = (640, 480)
     camera: str = "three-quarter"
@@ -37,6 +41,9 @@ class Look:
     floor: str = "shadow"
     backend: str = "auto"
     antialias: str = "fxaa"
+    follow: bool = False
+    hud: bool = False
+    hud_text: str | None = None
 
     def view(self):
         from .camera import View
@@ -52,7 +59,8 @@ class Style:
     (C, V, 3|4) for colours that change per frame. lit False draws colours exactly;
     facing_shade then darkens surfaces turned away from the camera (0: none).
     overlays: legends (colormap.Overlay) laid over every frame, reserve_right the
-    pixels kept free for them at the right."""
+    pixels kept free for them at the right. burnin: the text band drawn into each frame
+    with its number and time (``burnin.Burnin``), or None."""
 
     skeleton: bool = False
     vertex_colors: np.ndarray | Callable | None = None
@@ -61,3 +69,4 @@ class Style:
     overlays: tuple = ()
     reserve_right: int = 0
     bone_color: tuple[float, float, float] = BONE_COLOR
+    burnin: object = None

@@ -8,6 +8,10 @@ the clip is posed and skinned once (``plan.frames``); a longer clip (or a plan f
 worker processes, which pose their own parts) is posed again while drawing, one chunk at
 a time, so memory never grows past one chunk plus that budget. Either way every frame
 is the same bytes: the kept chunks are exactly those ``Poser.chunks`` yields again.
+
+With ``look.follow`` the camera follows the character instead (``follow``): the bounds
+and size are then the character's own, laid where it stands in the first frame, and
+``plan.follow`` says how far the floor slides under each frame.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ import numpy as np
 
 from ..frames import Frames, Poser, Posing
 from .camera import Shot, extreme_points, frame_points, view_directions
+from .follow import follow_shot, relative_points, root_path
 from .look import Look, Style
 
 # Posed geometry kept between the fit and the drawing: the cat's 241-frame walk with
@@ -29,7 +34,10 @@ KEEP_BYTES = 192 * 2**20
 class RenderPlan:
     """times (F,) seconds; the cameras; the bounds (2, 3) of everything drawn over the
     clip (the floor lies at their lowest y) and the rig's size (their diagonal); the
-    look, posing and style; ``frames``: the posed chunks kept from the fit, or None."""
+    look, posing and style; ``frames``: the posed chunks kept from the fit, or None;
+    ``first``: the number of the plan's first frame in the whole render (a worker's
+    part starts mid-clip); ``follow``: (F, 2) for a following camera, how far (x, z)
+    each frame's target is from where the floor was laid, else None."""
 
     times: np.ndarray
     shot: Shot
@@ -39,6 +47,8 @@ class RenderPlan:
     posing: Posing
     style: Style
     frames: list[Frames] | None = field(default=None, repr=False)
+    first: int = 0
+    follow: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def render_size(self) -> tuple[int, int]:
@@ -48,8 +58,11 @@ class RenderPlan:
 
     def part(self, frames: slice) -> "RenderPlan":
         """The same plan for a slice of the frames (a worker's share), without kept
-        geometry (a worker poses its own)."""
-        return replace(self, times=self.times[frames], shot=self.shot.part(frames), frames=None)
+        geometry (a worker poses its own), numbered from where the slice starts."""
+        start = range(len(self.times))[frames].start
+        follow = None if self.follow is None else self.follow[frames]
+        return replace(self, times=self.times[frames], shot=self.shot.part(frames), frames=None,
+                       first=self.first + start, follow=follow)
 
     def __getstate__(self):  # kept geometry never travels to worker processes
         return {**self.__dict__, "frames": None}
@@ -69,6 +82,8 @@ def plan_render(poser: Poser, times, look: Look, style: Style, keep: bool = True
     kept = None
     if points is None:
         points, kept = framing_points(poser, times, look, max(width, 16) / height, keep)
+    if look.follow:
+        return _following(poser, times, look, style, points, kept, max(width, 16) / height)
     # The points include each frame's extremes along the six axes: these are the bounds.
     low, high = points.min(axis=0), points.max(axis=0)
     scale = float(np.linalg.norm(high - low)) or 1.0
@@ -77,6 +92,23 @@ def plan_render(poser: Poser, times, look: Look, style: Style, keep: bool = True
         points = np.concatenate([points + d * 0.03 * scale for d in np.concatenate([np.eye(3), -np.eye(3)])])
     shot = frame_points(points, look.view(), len(times), max(width, 16) / height)
     return RenderPlan(times, shot, np.array([low, high]), scale, look, poser.posing, style, kept)
+
+
+def _following(poser: Poser, times, look: Look, style: Style, points, kept, aspect: float):
+    """The plan of a camera that follows the root (``follow``): fitted to each frame's
+    points relative to its place on the root's smoothed path."""
+    path = root_path(poser, times)
+    per_frame = len(view_directions(look.view(), aspect))
+    relative = relative_points(points, path, per_frame)
+    low, high = relative.min(axis=0), relative.max(axis=0)
+    scale = float(np.linalg.norm(high - low)) or 1.0
+    if not poser.draws_mesh:
+        relative = np.concatenate([relative + d * 0.03 * scale
+                                   for d in np.concatenate([np.eye(3), -np.eye(3)])])
+    shot = follow_shot(relative, path, look.view(), aspect)
+    bounds = np.array([low, high]) + path[0]
+    offsets = (path - path[0])[:, [0, 2]]
+    return RenderPlan(times, shot, bounds, scale, look, poser.posing, style, kept, follow=offsets)
 
 
 def framing_points(poser: Poser, times, look: Look, aspect: float, keep: bool = False,

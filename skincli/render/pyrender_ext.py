@@ -1,9 +1,9 @@
 """pyrender, adapted to how skincli draws, by subclassing three of its classes:
 
-- ``Renderer`` (pyrender.renderer.Renderer): five changes, each explained at its method
+- ``Renderer`` (pyrender.renderer.Renderer): six changes, each explained at its method
   (the shader cache in ``ProgramCache``): unlit primitives, primitives drawn in front,
-  a framebuffer multisampled only when asked, a colour-only read-back, and shader
-  programs compiled once per renderer;
+  a framebuffer multisampled only when asked, a colour-only read-back, shader
+  programs compiled once per renderer, and meshes drawn in the order they were added;
 - ``OffscreenRenderer`` (pyrender.OffscreenRenderer): pyrender's offscreen context
   (OSMesa or EGL) whose renderer is that ``Renderer``, drawn with ``render_offscreen``;
 - ``OrderedScene`` (pyrender.Scene): mesh and light nodes in the order they were added.
@@ -85,6 +85,16 @@ class Renderer(pyrender.renderer.Renderer):
         if id(primitive) in self.unlit and not flags & RenderFlags.DEPTH_ONLY:
             flags |= RenderFlags.FLAT
         return super()._get_primitive_program(primitive, flags, program_flags)
+
+    def _sorted_mesh_nodes(self, scene):
+        # pyrender sorts each group (opaque, then transparent) far to near by the nodes'
+        # poses. skincli's nodes sit at the origin, where that sort kept the order they
+        # were added in, until a following camera moves the floor's nodes (gl.move_floor):
+        # the sort would then draw the shadow layer (blended, yet opaque to pyrender's
+        # test) before the grid under it, hiding the grid. The order added, always.
+        meshes = scene.mesh_nodes
+        return ([n for n in meshes if not n.mesh.is_transparent]
+                + [n for n in meshes if n.mesh.is_transparent])
 
     def _bind_and_draw_primitive(self, primitive, pose, program, flags):
         if id(primitive) not in self.in_front:
