@@ -2,7 +2,7 @@
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
-EXTRAS ?= fast,generate,dask,fbx,test
+EXTRAS ?= fast,generate,dask,fbx,plot,test
 export PYOPENGL_PLATFORM ?= osmesa
 
 .PHONY: setup system-deps test test-fast test-stress demo bench lint cat mannequin clean upgrade-deps
