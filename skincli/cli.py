@@ -1,4 +1,4 @@
-"""The command line: ``skincli inspect|render|weights|export|compare|batch|annotations``.
+"""The command line: ``skincli inspect|render|weights|export|compare|sheet|plot|batch|annotations``.
 
 Each command lives in ``skincli/commands/<name>.py`` and imports its heavy
 dependencies (pyrender, trimesh, numba) inside the command, so ``skincli --help``
@@ -23,6 +23,8 @@ COMMANDS = {
     "weights": "weights",
     "export": "export",
     "compare": "compare",
+    "sheet": "sheet",
+    "plot": "plot",
     "batch": "batch",
     "annotations": "annotations",
 }
@@ -103,7 +105,7 @@ def main(argv=None) -> int:
         click.echo("skincli: interrupted", err=True)
         return 130
     except Exception as error:  # still one line: an I/O failure, or a bug in skincli
-        if INTERRUPTED.is_set():  # the interrupt, wrapped by Python (e.g. inside __set_name__ during an import)
+        if INTERRUPTED.is_set():  # the interrupt, wrapped by Python (in __set_name__ in an import)
             click.echo("skincli: interrupted", err=True)
             return 130
         if debug:

@@ -122,14 +122,16 @@ def check_output(output: str) -> None:
 
 
 def write_frames(images, output: str, rate: float, count: int, context: Context, what: str = "",
-                 annotations=()):
+                 annotations=(), encoding=None):
     """Stream ``count`` pictures into ``output`` with a progress bar; say where they went.
     annotations: ``annotations.AnnotationWriter``s; ``images`` then gives (picture,
     record) pairs (a list of records, one per writer, for several), and the annotations
-    are written beside the pictures, whole or not at all like them."""
+    are written beside the pictures, whole or not at all like them. encoding: a video's
+    ``requests.Encoding`` (None: the codec's default)."""
     from .write import open_writer
 
-    writer = open_writer(output, rate, count)  # bad output names fail before rendering
+    crf = None if encoding is None else encoding.crf_of(output)
+    writer = open_writer(output, rate, count, crf)  # bad output names fail before rendering
     progress = Progress(count, "frames", context.quiet or count < 2)
     size = None
     with contextlib.ExitStack() as stack:
@@ -215,7 +217,8 @@ def render_setup(request: RenderRequest, rig, context: Context, look=None) -> Se
                        mesh=mode != "skeleton")
     style = render_style(rig, mode, request.skeleton, request.skinning.max_influences,
                          look.size, look.background)
-    return Setup(Poser(rig, posing, len(times.times)), times, style)
+    poser = Poser(rig, posing, len(times.times))
+    return Setup(poser, times, with_burnin(style, look, poser, times))
 
 
 def weights_setup(request: WeightsRequest, rig, context: Context, look=None) -> Setup:
@@ -229,7 +232,26 @@ def weights_setup(request: WeightsRequest, rig, context: Context, look=None) -> 
     posing = posing_of(times, request.timing, request.skinning, bind=still)
     style = weights_style(rig, request.view, request.bone, request.skinning.max_influences,
                           look.size, look.background, request.skeleton, request.flat)
-    return Setup(Poser(rig, posing, len(times.times)), times, style)
+    poser = Poser(rig, posing, len(times.times))
+    return Setup(poser, times, with_burnin(style, look, poser, times))
+
+
+def with_burnin(style, look, poser: Poser, times: Times):
+    """``style`` with the burn-in band ``look.hud``/``look.hud_text`` ask for (else as
+    it is): the rig's name, the clip, the method where a mesh is skinned, the rate."""
+    from dataclasses import replace
+
+    from .render.burnin import Burnin
+
+    if not look.hud and look.hud_text is None:
+        return style
+    posing = poser.posing
+    clip = times.animation or ("bind pose" if posing.bind else "default pose")
+    skinned = poser.deformer is not None
+    burnin = Burnin(Path(str(poser.rig.source or "rig")).stem, clip, posing.method, times.rate,
+                    METHOD_LABELS[posing.method][1] if skinned else None,
+                    posing.max_influences if skinned else None, look.hud, look.hud_text)
+    return replace(style, burnin=burnin)
 
 
 SETUPS = {RenderRequest: render_setup, WeightsRequest: weights_setup}
@@ -255,7 +277,8 @@ def render(request: RenderRequest, context: Context = Context()) -> None:
                                     setup.times.rate, drawn)
     annotator = None if annotations is None else annotations.annotator
     write_frames(frames_in_order(setup.poser, plan, workers, annotator), request.output,
-                 setup.times.rate, count, context, annotations=[annotations] if annotations else [])
+                 setup.times.rate, count, context, annotations=[annotations] if annotations else [],
+                 encoding=request.encoding)
 
 
 def weights(request: WeightsRequest, context: Context = Context()) -> None:
@@ -273,7 +296,7 @@ def weights(request: WeightsRequest, context: Context = Context()) -> None:
     frames = (render_frames(setup.poser, plan) if annotations is None
               else render_annotated(setup.poser, plan, annotations.annotator))
     write_frames(frames, request.output, setup.times.rate, len(plan), context,
-                 annotations=[annotations] if annotations else [])
+                 annotations=[annotations] if annotations else [], encoding=request.encoding)
 
 
 # ---------------------------------------------------------------- compare
@@ -309,7 +332,8 @@ def compare(request: CompareRequest, context: Context = Context()) -> None:
     fits = [framing_points(p, times.times, look, look.size[0] / look.size[1], keep=True,
                            budget=KEEP_BYTES // len(posers)) for p in posers]
     points = np.concatenate([points for points, _ in fits])
-    plans = [plan_render(p, times.times, look, style, points=points) for p in posers]
+    plans = [plan_render(p, times.times, look, with_burnin(style, look, p, times), points=points)
+             for p in posers]
     if all(kept is not None for _, kept in fits):
         for plan, (_, kept) in zip(plans, fits):
             plan.frames = kept
@@ -329,7 +353,8 @@ def compare(request: CompareRequest, context: Context = Context()) -> None:
         for i, (method, poser, plan) in enumerate(zip(request.methods, posers, plans))
     ] if request.annotations.folder is not None else []
     write_frames(_panel_grids(posers, plans, template, size, [a.annotator for a in annotations]),
-                 request.output, times.rate, len(times.times), context, panels, annotations)
+                 request.output, times.rate, len(times.times), context, panels, annotations,
+                 encoding=request.encoding)
 
 
 def _panel_grids(posers, plans, template, size, annotators=()):

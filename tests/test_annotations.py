@@ -327,7 +327,8 @@ def test_compare_annotates_each_methods_panel(tmp_path):
     for method in ("lbs", "dqs"):
         camera = json.loads((folder / "ann" / method / "camera.json").read_text())
         panel, arrays = camera["panel"], frame(folder / "ann" / method)
-        part = grid[panel["top"]:panel["top"] + camera["height"], panel["left"]:panel["left"] + camera["width"]]
+        top, left = panel["top"], panel["left"]
+        part = grid[top:top + camera["height"], left:left + camera["width"]]
         np.testing.assert_array_equal(arrays["mask"], np.any(part != 255, axis=-1))
         depths.append(arrays["depth"])
     both = np.isfinite(depths[0]) & np.isfinite(depths[1])

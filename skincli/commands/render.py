@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import click
 
-from .common import (annotations, clip_options, dataset_options, default_output, jobs_option, look,
-                     look_options, rig_options, rig_source, run_request, skinning, skinning_options,
-                     timing, variation)
+from .common import (annotations, clip_options, dataset_options, default_output, encoding,
+                     jobs_option, look, look_options, rig_options, rig_source, run_request,
+                     skinning, skinning_options, timing, variation, video_options)
 
 
 def request_of(params: dict):
@@ -17,7 +17,8 @@ def request_of(params: dict):
     return RenderRequest(rig_source(params), timing(params), params["mode"],
                          bool(params["show_skeleton"]), skinning(params), look(params),
                          params.get("output") or default_output(params.get("rig"), ".mp4"),
-                         params.get("jobs", "auto"), annotations(params), variation(params))
+                         params.get("jobs", "auto"), annotations(params), variation(params),
+                         encoding(params))
 
 
 @click.command("render")
@@ -36,9 +37,10 @@ def request_of(params: dict):
 @look_options
 @dataset_options
 @jobs_option
+@video_options
 @click.option("-o", "--output", metavar="OUT",
-              help="OUT.mp4, OUT.gif, a frames/%04d.png pattern, a folder, or one .png for one "
-              "frame. Default: <rig>.mp4 here (cat.mp4 for the bundled cat).")
+              help="OUT.mp4, OUT.webm, OUT.gif, a frames/%04d.png pattern, a folder, or one .png "
+              "for one frame. Default: <rig>.mp4 here (cat.mp4 for the bundled cat).")
 @click.pass_context
 def render_command(ctx, **params):
     """Render a clip offscreen to video or images.
@@ -50,6 +52,7 @@ def render_command(ctx, **params):
       skincli render --frames 12 --camera side -o pose.png
       skincli render --orbit --fps 60 --floor grid -o turntable.mp4
       skincli render --annotations walk/ --seed 3 -o walk/frames/   # a data set
+      skincli render walk.bvh --camera-follow --floor grid --hud -o walk.webm
 
     The camera is fitted once to every requested frame, so nothing leaves the picture.
     RIG is a rig folder, a .glb/.gltf/.bvh/.fbx file or a bundled rig's name (cat,

@@ -7,7 +7,8 @@
 ``renderer_for`` sets up a ``gl.Renderer`` (one GL context: the mesh, the skeleton,
 the floor, the lens) for a plan; ``render_frames`` feeds it the plan's frames (the
 geometry kept from the fit, or posed again chunk by chunk), with each view's colours,
-legends and the facing shade of unlit views.
+legends, burn-in band and the facing shade of unlit views, and slides the floor under a
+camera that follows.
 """
 
 from __future__ import annotations
@@ -60,6 +61,8 @@ def _drawn(poser: Poser, plan: RenderPlan, renderer: Renderer | None, annotator)
                 renderer.set_camera(camera)
                 positions = None if frames.positions is None else frames.positions[i]
                 normals = None if frames.normals is None else frames.normals[i]
+                if plan.follow is not None:
+                    renderer.move_floor(plan.follow[frames.start + i])
                 shown = None if colors is None else colors[i]
                 if shown is not None and style.facing_shade and not style.lit:
                     shown = facing_shaded(shown, positions, normals, camera[:3, 3], style.facing_shade)
@@ -68,6 +71,9 @@ def _drawn(poser: Poser, plan: RenderPlan, renderer: Renderer | None, annotator)
                     image = widen(image, canvas)
                 for overlay in style.overlays:
                     overlay.apply(image)
+                if style.burnin is not None:
+                    style.burnin.apply(image, plan.first + frames.start + i, frames.times[i],
+                                       plan.render_size[0])
                 record = None
                 if annotator is not None:
                     face_ids = None if positions is None else renderer.draw_faces()

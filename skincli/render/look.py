@@ -29,7 +29,11 @@ class Look:
     (orbit); background sRGB floats; floor shadow, grid or none; backend auto, osmesa or
     egl; antialias fxaa, msaa or off. distance_scale: the fitted distance times this
     (``--seed``'s variation); light: the direction towards the key light in camera space
-    (the fill and rim lights keep theirs)."""
+    (the fill and rim lights keep theirs). follow: the camera follows the character's root
+    across the floor at a distance fitted to the character alone (``render.follow``);
+    hud: a burn-in band naming rig, clip, frame, time, rate and method; hud_text: a free
+    label in that band with {rig} {clip} {frame} {time} {method} fields
+    (``render.burnin``)."""
 
     size: tuple[int, int] = (640, 480)
     camera: str = "three-quarter"
@@ -43,6 +47,9 @@ class Look:
     antialias: str = "fxaa"
     distance_scale: float = 1.0
     light: tuple[float, float, float] = KEY_LIGHT
+    follow: bool = False
+    hud: bool = False
+    hud_text: str | None = None
 
     def view(self):
         from .camera import View
@@ -59,7 +66,8 @@ class Style:
     (C, V, 3|4) for colours that change per frame. lit False draws colours exactly;
     facing_shade then darkens surfaces turned away from the camera (0: none).
     overlays: legends (colormap.Overlay) laid over every frame, reserve_right the
-    pixels kept free for them at the right."""
+    pixels kept free for them at the right. burnin: the text band drawn into each frame
+    with its number and time (``burnin.Burnin``), or None."""
 
     skeleton: bool = False
     vertex_colors: np.ndarray | Callable | None = None
@@ -68,3 +76,4 @@ class Style:
     overlays: tuple = ()
     reserve_right: int = 0
     bone_color: tuple[float, float, float] = BONE_COLOR
+    burnin: object = None
