@@ -45,8 +45,19 @@ def animation_report(rig: Rig) -> dict:
                       "fps": round(float(clip.fps), 6),
                       "output_fps": round(float(output_rate(clip.fps)), 6), "start": clip.start,
                       "duration": round(clip.duration, 6), "interpolation": modes,
-                      "animated_joints": [rig.skeleton.names[j] for j in moving]})
+                      "animated_joints": [rig.skeleton.names[j] for j in moving],
+                      "animated_morph_targets": _animated_targets(rig, clip)})
     return {"clip_count": len(clips), "clips": clips}
+
+
+def _animated_targets(rig: Rig, clip) -> list[str]:
+    """Names of the morph targets whose weight changes during the clip."""
+    if clip.morph_weights is None or rig.mesh is None or rig.mesh.morphs is None:
+        return []
+    changing = np.ptp(clip.morph_weights, axis=0) > 0
+    if clip.morph_tangents is not None:  # cubic curves may bend between equal keys
+        changing |= np.any(clip.morph_tangents[0] != 0, axis=0) | np.any(clip.morph_tangents[1] != 0, axis=0)
+    return [rig.mesh.morphs.names[m] for m in np.flatnonzero(changing)]
 
 
 def mesh_report(rig: Rig) -> dict:
@@ -64,7 +75,19 @@ def mesh_report(rig: Rig) -> dict:
             "watertight": watertight, "winding_consistent": bool(shape.is_winding_consistent),
             "components": int(shape.body_count),
             "volume": round(float(shape.volume), 9) if watertight else None,
-            "materials": len(mesh.groups), "textured": any(g.texture is not None for g in mesh.groups)}
+            "materials": len(mesh.groups), "textured": any(g.texture is not None for g in mesh.groups),
+            "morph_targets": _morph_report(mesh.morphs)}
+
+
+def _morph_report(morphs) -> list[dict]:
+    """Each morph target's name, default weight and how many vertices it moves."""
+    if morphs is None:
+        return []
+    moved = np.any(morphs.positions != 0, axis=2)
+    if morphs.normals is not None:
+        moved |= np.any(morphs.normals != 0, axis=2)
+    return [{"name": name, "default_weight": float(morphs.defaults[m]),
+             "vertices_moved": int(moved[m].sum())} for m, name in enumerate(morphs.names)]
 
 
 def weights_report(rig: Rig) -> dict:

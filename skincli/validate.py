@@ -211,6 +211,8 @@ def check_rig(rig, findings: Findings | None = None):
         _check_clip(clip, skeleton, file, findings)
     if rig.mesh is not None:
         _check_mesh(rig.mesh, file)
+        if rig.mesh.morphs is not None:
+            _check_morphs(rig.mesh.morphs, rig.mesh.vertex_count, rig.animations, file)
     if rig.skin is not None:
         _check_skin(rig, file, findings)
     known = set(rig.findings)
@@ -313,6 +315,32 @@ def _check_mesh(mesh, file) -> None:
         t = _first(bad)
         raise SkincliError(f"triangle {t} uses a vertex outside the mesh's {V}", file,
                            f"triangle {t}", "ACCESSOR_INDEX_OOB")
+
+
+def _check_morphs(morphs, vertex_count: int, clips, file) -> None:
+    """Morph targets over distinct mesh vertices, offsets and weights finite and shaped
+    for the M targets, every clip's weights (F, M) with a mode per target."""
+    M, N = morphs.count, len(morphs.vertices)
+    vertices = morphs.vertices
+    if vertices.ndim != 1 or np.any((vertices < 0) | (vertices >= vertex_count)) or (
+            len(np.unique(vertices)) != N):
+        raise SkincliError(f"morph targets name vertices outside the mesh's {vertex_count}, or "
+                           "one twice", file, code="MESH_MORPH_VERTICES")
+    shapes = {"morph position offsets": (morphs.positions, (M, N, 3)),
+              "morph normal offsets": (morphs.normals, (M, N, 3)),
+              "morph default weights": (morphs.defaults, (M,))}
+    for clip in clips:
+        if clip.morph_weights is not None:
+            shapes[f"animation {clip.name!r} morph weights"] = (clip.morph_weights,
+                                                                (clip.frame_count, M))
+            shapes[f"animation {clip.name!r} morph modes"] = (clip.morph_interpolation, (M,))
+    for what, (array, shape) in shapes.items():
+        if array is None:
+            continue
+        if np.shape(array) != shape:
+            raise SkincliError(f"{what} have shape {np.shape(array)}, expected {shape} for {M} "
+                               f"targets", file, code="MESH_MORPH_SHAPE")
+        finite(np.asarray(array, float), file, None, what)
 
 
 def _check_skin(rig, file, findings: Findings) -> None:

@@ -130,6 +130,8 @@ def _animation_text(report):
                f"(rendered at {clip['output_fps']:.4g} fps), "
                f"{clip['duration']:.3f} s from t = {clip['start']:g}, {'/'.join(clip['interpolation'])}")
         yield f"      moving joints: {shown or 'none'}"
+        if clip["animated_morph_targets"]:
+            yield f"      morph targets animated: {', '.join(clip['animated_morph_targets'])}"
 
 
 def _mesh_text(report):
@@ -142,6 +144,12 @@ def _mesh_text(report):
     yield f"  bounding box: min {box['min']}  max {box['max']}  size {box['size']}"
     yield (f"  watertight: {'yes' if report['watertight'] else 'no'}, components: {report['components']}, "
            f"winding consistent: {'yes' if report['winding_consistent'] else 'no'}")
+    targets = report["morph_targets"]
+    if targets:
+        yield f"  morph targets: {len(targets)}"
+        for m, target in enumerate(targets):
+            yield (f"    [{m}] {target['name']}: default weight {target['default_weight']:g}, "
+                   f"moves {target['vertices_moved']} vertices")
 
 
 def _weights_text(report):

@@ -58,7 +58,7 @@ class Deformer:
         positions, skinned_normals = self._skin(mesh.vertices, with_normals, indices,
                                                 self.weights, bone_matrices, self.centers)
         morphs = mesh.morphs
-        if morphs is None or morphs.count == 0:
+        if morphs is None or morphs.count == 0 or len(morphs.vertices) == 0:
             return positions, skinned_normals
         weights = morphs.defaults if morph_weights is None else np.asarray(morph_weights, float)
         weights = np.broadcast_to(weights, np.shape(bone_matrices)[:-3] + (morphs.count,))

@@ -22,6 +22,9 @@ The model it builds:
   bones, the node's own transform ignored as the spec requires; an unskinned node's
   vertices bind with weight 1 to a bone on that node with an identity inverse bind,
   so they move rigidly with it.
+- Morph targets: each mesh node's targets (a mesh used by two nodes: twice) concatenated in
+  the same node order as ``Mesh.morphs``, defaults from ``node.weights`` or ``mesh.weights``;
+  a ``weights`` channel fills its node's columns of ``Clip.morph_weights``.
 - ``Mesh.uv`` follows OBJ / OpenGL: v = 0 at the image's bottom row (glTF's v is
   flipped here); texture arrays keep the image's top row first.
 
@@ -32,8 +35,9 @@ glTF-Validator where one exists.
 The package converts glTF's conventions into skincli's here and only here. Its modules:
 ``constants`` (component types, names, GLB ids, limits), ``container`` (GLB / JSON ->
 root and BIN chunk), ``document`` (typed fields, buffers, URIs, accessors), ``scene``
-(nodes -> Skeleton), ``animation`` (-> Clips), ``mesh`` (-> Mesh and Skin),
-``materials`` (colours and textures) and ``writer`` (Rig -> GLB). The public face:
+(nodes -> Skeleton), ``animation`` (-> Clips), ``mesh`` (-> Mesh and Skin), ``morphs``
+(morph targets and the slots clips fill), ``materials`` (colours, textures, doubleSided)
+and ``writer`` (Rig -> GLB). The public face:
 
 - :func:`read_gltf` (path) -> Rig; every problem is a SkincliError with a code.
 - :func:`write_glb` (rig, path): the GLB writer (:mod:`.writer`), imported on first use.
@@ -51,6 +55,7 @@ from .animation import _clip, _unique_clip_names
 from .container import parse_container
 from .document import _Document, file_uri_path
 from .mesh import _mesh_and_skin
+from .morphs import morph_slots
 from .scene import _scene_graph, _skeleton
 
 __all__ = ["read_gltf", "referenced_files", "write_glb"]
@@ -77,9 +82,10 @@ def _build_rig(doc: _Document) -> Rig:
     if not scene.order:
         raise doc.error("SKELETON_EMPTY", "has no joints (no nodes in its scene)")
     skeleton = _skeleton(doc, scene)
-    clips = [_clip(doc, scene, skeleton, a) for a in range(len(doc.array("animations")))]
+    slots = morph_slots(doc, scene)  # from the JSON alone: clips and the mesh fill them
+    clips = [_clip(doc, scene, skeleton, a, slots) for a in range(len(doc.array("animations")))]
     _unique_clip_names(clips)
-    mesh, skin = _mesh_and_skin(doc, scene)
+    mesh, skin = _mesh_and_skin(doc, scene, slots)
     # Every accessor, node and sampler was validated while decoding.
     return Rig(skeleton, clips, mesh, skin, doc.path.stem, str(doc.path), doc.findings.items,
                checked=True)

@@ -10,8 +10,15 @@ Before its first key and after its last a channel holds its end value (zero tang
 there); unanimated channels hold the node's rest TRS. glTF's quaternions are (x, y, z, w)
 like skincli's; CUBICSPLINE's interleaved (in-tangent, value, out-tangent) keys are split
 here, tangents kept per second. ``Clip.fps`` is a nominal key rate, round(1 / median key
-spacing) (at least 1; 30 for a one-key clip): it only defines "frame" units. Morph
-weight channels and channels on nodes outside the default scene are ignored, warned.
+spacing) (at least 1; 30 for a one-key clip): it only defines "frame" units.
+
+A ``weights`` channel animates its node's run of morph target slots (:mod:`.morphs`):
+its sampler holds one value per target per key (CUBICSPLINE: per key the in-tangents of
+every target, then the values, then the out-tangents), resampled at the union times like
+any channel into ``Clip.morph_weights`` (F, M); targets the clip does not animate hold
+their default weights. A clip without weights channels leaves ``morph_weights`` None.
+Channels on nodes outside the default scene, and weights channels on nodes without
+morph targets, are ignored, warned.
 """
 
 from __future__ import annotations
@@ -25,12 +32,14 @@ from ...model import CUBICSPLINE, LINEAR, STEP, Clip, Skeleton
 from ...sample import hermite, hermite_slope, key_interval
 from .constants import INTERPOLATIONS, MAX_CLIP_VALUES, NORMALIZED_QUANTUM, PATHS
 from .document import _Document
+from .morphs import MorphSlots
 from .scene import _SceneGraph, _unit_quaternions
 
 
 class _Channel(NamedTuple):
     """One animated (joint, path) as the file keys it; tangents (in, out) (N, n) per
-    second for CUBICSPLINE, else None."""
+    second for CUBICSPLINE, else None. For path "weights", ``joint`` is the first morph
+    target slot of the node and n its targets count."""
 
     joint: int
     path: str
@@ -40,38 +49,76 @@ class _Channel(NamedTuple):
     tangents: tuple[np.ndarray, np.ndarray] | None
 
 
-def _clip(doc: _Document, scene: _SceneGraph, skeleton: Skeleton, index: int) -> Clip:
+def _clip(doc: _Document, scene: _SceneGraph, skeleton: Skeleton, index: int,
+          slots: MorphSlots) -> Clip:
     """One glTF animation as a Clip on the union of its channels' key times."""
     place = f"animation {index}"
     animation = doc.entry("animations", index)
-    channels = _channels(doc, animation, scene, place)
+    channels = _channels(doc, animation, scene, slots, place)
     union = np.unique(np.concatenate([c.times for c in channels])) if channels else np.zeros(1)
-    if len(union) * skeleton.joint_count > MAX_CLIP_VALUES:
+    if len(union) * (skeleton.joint_count + slots.count) > MAX_CLIP_VALUES:
         raise doc.error("FILE_SIZE_LIMIT", f"{len(union)} key times x {skeleton.joint_count} "
-                        "nodes is too large to be real", place)
+                        f"nodes and {slots.count} morph targets is too large to be real", place)
     values = _rest_tracks(skeleton, len(union), any(c.path == "scale" for c in channels))
     interpolation = np.full((skeleton.joint_count, 3), LINEAR, np.uint8)
     tangents: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    morphs = _MorphTracks(slots, len(union)) if any(c.path == "weights" for c in channels) else None
     targets = set()
     for channel in channels:
         if (channel.joint, channel.path) in targets:
             doc.findings.warn("ANIMATION_DUPLICATE_TARGETS", f"{channel.path} of node "
-                              f"{scene.order[channel.joint]} is animated twice; the last "
+                              f"{_node_of(scene, slots, channel)} is animated twice; the last "
                               "channel wins", place)
         targets.add((channel.joint, channel.path))
-        _write_track(channel, union, values, interpolation, tangents)
+        if channel.path == "weights":
+            morphs.write(channel, union)
+        else:
+            _write_track(channel, union, values, interpolation, tangents)
     name = animation.get("name")
     return Clip(name if isinstance(name, str) and name else f"animation{index}", union,
                 values["translation"], values["rotation"], values.get("scale"),
-                _nominal_fps(union), interpolation, tangents or None)
+                _nominal_fps(union), interpolation, tangents or None,
+                *(morphs.clip_fields() if morphs is not None else ()))
 
 
-def _channels(doc: _Document, animation: dict, scene: _SceneGraph, place: str) -> list[_Channel]:
+def _node_of(scene: _SceneGraph, slots: MorphSlots, channel: _Channel) -> int:
+    if channel.path == "weights":
+        return next(n for n, (first, _) in slots.runs.items() if first == channel.joint)
+    return scene.order[channel.joint]
+
+
+class _MorphTracks:
+    """A clip's morph weights (F, M) at the union times, each target's mode, and
+    (in, out) tangents (F, M) for cubic ones; unanimated targets hold their defaults."""
+
+    def __init__(self, slots: MorphSlots, frames: int):
+        self.weights = np.repeat(np.array(slots.defaults, float)[None], frames, 0)
+        self.modes = np.full(slots.count, LINEAR, np.uint8)
+        self.tangents: tuple[np.ndarray, np.ndarray] | None = None
+
+    def write(self, channel: _Channel, union: np.ndarray) -> None:
+        run = slice(channel.joint, channel.joint + channel.values.shape[1])
+        track, track_tangents = _resample(channel.times, channel.values, channel.mode, union,
+                                          False, channel.tangents)
+        self.weights[:, run] = track
+        self.modes[run] = channel.mode
+        if track_tangents is not None:
+            if self.tangents is None:
+                self.tangents = (np.zeros_like(self.weights), np.zeros_like(self.weights))
+            self.tangents[0][:, run], self.tangents[1][:, run] = track_tangents
+
+    def clip_fields(self) -> tuple:
+        """Clip's morph_weights, morph_interpolation, morph_tangents."""
+        return self.weights, self.modes, self.tangents
+
+
+def _channels(doc: _Document, animation: dict, scene: _SceneGraph, slots: MorphSlots,
+              place: str) -> list[_Channel]:
     """The animation's channels that skincli animates, in file order."""
     samplers = doc.field(animation, "samplers", "array", place)
     channels = []
     for c, channel in enumerate(doc.field(animation, "channels", "array", place)):
-        found = _channel(doc, channel, samplers, scene, f"{place} channel {c}")
+        found = _channel(doc, channel, samplers, scene, slots, f"{place} channel {c}")
         if found is not None:
             channels.append(found)
     return channels
@@ -114,9 +161,9 @@ def _nominal_fps(times: np.ndarray) -> float:
 
 
 def _channel(doc: _Document, channel: dict, samplers: list, scene: _SceneGraph,
-             place: str) -> _Channel | None:
+             slots: MorphSlots, place: str) -> _Channel | None:
     """One channel with its sampler's keys, or None for a channel skincli does not
-    animate (morph weights, a node outside the scene)."""
+    animate (a node outside the scene, weights of a node without morph targets)."""
     if not isinstance(channel, dict):
         raise doc.error("TYPE_MISMATCH", "channel must be an object", place)
     sampler_index = doc.field(channel, "sampler", "index", place)
@@ -126,11 +173,7 @@ def _channel(doc: _Document, channel: dict, samplers: list, scene: _SceneGraph,
     target = doc.field(channel, "target", "object", place)
     path = doc.field(target, "path", "string", place)
     node = doc.reference(target, "node", "nodes", place, None)
-    if path == "weights":
-        doc.findings.warn("ANIMATION_MORPH_WEIGHTS_IGNORED", "morph target weights are not "
-                          "animated by skincli", place)
-        return None
-    if path not in PATHS:
+    if path not in PATHS and path != "weights":
         raise doc.error("VALUE_NOT_IN_LIST", f"unknown target path {path!r} (translation, "
                         "rotation, scale or weights)", place)
     if node is None or node not in scene.joint_of:
@@ -138,13 +181,21 @@ def _channel(doc: _Document, channel: dict, samplers: list, scene: _SceneGraph,
             doc.findings.warn("ANIMATION_CHANNEL_TARGET_NODE_OUTSIDE_SCENE",
                               f"node {node} is not in the default scene; ignored", place)
         return None
+    if path == "weights" and node not in slots.runs:
+        doc.findings.warn("ANIMATION_CHANNEL_TARGET_NODE_WEIGHTS_NO_MORPHS", f"node {node} has "
+                          "no morph targets to weigh; the channel is ignored", place)
+        return None
     sampler_place = place.rsplit(" channel", 1)[0] + f" sampler {sampler_index}"
-    times, values, mode, tangents = _sampler(doc, samplers[sampler_index], path, sampler_place)
-    return _Channel(scene.joint_of[node], path, times, values, mode, tangents)
+    width = slots.runs[node][1] if path == "weights" else PATHS[path][1]
+    times, values, mode, tangents = _sampler(doc, samplers[sampler_index], path, width,
+                                             sampler_place)
+    first = slots.runs[node][0] if path == "weights" else scene.joint_of[node]
+    return _Channel(first, path, times, values, mode, tangents)
 
 
-def _sampler(doc: _Document, sampler: dict, path: str, place: str):
-    """-> (times (N,), values (N, n), mode, (in, out) tangents (N, n) or None)."""
+def _sampler(doc: _Document, sampler: dict, path: str, width: int, place: str):
+    """-> (times (N,), values (N, width), mode, (in, out) tangents (N, width) or None).
+    Weights are SCALAR, ``width`` (the targets count) of them per key."""
     name = doc.field(sampler, "interpolation", "string", place, "LINEAR")
     if name not in INTERPOLATIONS:
         raise doc.error("ANIMATION_SAMPLER_INVALID_INTERPOLATION", f"unknown interpolation "
@@ -152,16 +203,15 @@ def _sampler(doc: _Document, sampler: dict, path: str, place: str):
     mode = INTERPOLATIONS[name]
     input_index = doc.reference(sampler, "input", "accessors", place)
     output_index = doc.reference(sampler, "output", "accessors", place)
-    times = validate.increasing_times(
-        doc.accessor(input_index, "input", ("SCALAR",), f"{place} input")[:, 0], str(doc.path),
-        f"accessor {input_index}")
-    _, width = PATHS[path]
-    values = doc.accessor(output_index, path, (f"VEC{width}",), f"{place} output ({path})")
-    per_key = 3 if mode == CUBICSPLINE else 1
+    times = _input_times(doc, input_index, place)
+    kind = "SCALAR" if path == "weights" else f"VEC{width}"
+    values = doc.accessor(output_index, path, (kind,), f"{place} output ({path})")
+    per_key = (3 if mode == CUBICSPLINE else 1) * (width if path == "weights" else 1)
     if len(values) != per_key * len(times):
         raise doc.error("ANIMATION_SAMPLER_OUTPUT_ACCESSOR_INVALID_COUNT", f"output accessor "
                         f"{output_index} has {len(values)} elements for {len(times)} key times "
                         f"({name} needs {per_key} per key)", place)
+    values = values.reshape(-1, width)  # weights: the key's targets side by side
     tangents = None
     if mode == CUBICSPLINE:
         # Each key stores (in-tangent, value, out-tangent), tangents per second.
@@ -174,6 +224,18 @@ def _sampler(doc: _Document, sampler: dict, path: str, place: str):
         validate.unit_quaternions(values, str(doc.path), None, f"accessor {output_index}",
                                   what="key")
     return times, values, mode, tangents
+
+
+def _input_times(doc: _Document, index: int, place: str) -> np.ndarray:
+    """A sampler's key times: finite and increasing; times before 0 are valid data for
+    skincli (the clip starts at its first key) but not glTF: a warning."""
+    where = f"accessor {index}"
+    times = validate.increasing_times(doc.accessor(index, "input", ("SCALAR",), f"{place} input")[:, 0],
+                                      str(doc.path), where)
+    if times[0] < 0:
+        doc.findings.warn("ACCESSOR_ANIMATION_INPUT_NEGATIVE", f"key time 0 is {times[0]:g} s; "
+                          "glTF key times are not negative (the clip starts there anyway)", where)
+    return times
 
 
 def _rotation_tolerance(doc: _Document, accessor: int) -> float:

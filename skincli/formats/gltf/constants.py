@@ -48,6 +48,11 @@ FORMATS = {
     "inverseBindMatrices": _FLOAT, "input": _FLOAT,
     "translation": _FLOAT | _INTS8_16, "scale": _FLOAT | _INTS8_16,
     "rotation": _FLOAT | _NORM8_16 | _SNORM8_16,
+    # Morph targets' offsets (KHR_mesh_quantization adds the signed integer forms) and
+    # the animated weights of the targets.
+    "TARGET_POSITION": _FLOAT | {(c, n) for c in (BYTE, SHORT) for n in (False, True)},
+    "TARGET_NORMAL": _FLOAT | _SNORM8_16,
+    "weights": _FLOAT | _NORM8_16 | _SNORM8_16,
 }
 SPARSE_INDEX_TYPES = (UNSIGNED_BYTE, UNSIGNED_SHORT, UNSIGNED_INT)
 
@@ -67,7 +72,10 @@ PATHS = {"translation": (TRANSLATION, 3), "rotation": (ROTATION, 4), "scale": (S
 # Declared sizes above these are refused before anything is allocated.
 MAX_ACCESSOR_COUNT = 2**27
 MAX_ZERO_FILLED = 2**26  # components of an accessor with no bufferView (zeros + sparse)
-MAX_CLIP_VALUES = 2**25  # key times x joints of one clip
+MAX_CLIP_VALUES = 2**25  # key times x (joints + morph targets) of one clip
+# Morph targets x the vertices they move (their offsets are kept as float64
+# (targets, vertices, 3) arrays, for positions and for normals): 2^25 is 800 MB each.
+MAX_MORPH_VALUES = 2**25
 MAX_BUFFER_BYTES = 2**33
 # Required extensions that change geometry and that this reader cannot decode.
 UNSUPPORTED_EXTENSIONS = {"KHR_draco_mesh_compression", "EXT_meshopt_compression",

@@ -252,17 +252,20 @@ class _Document:
     # ------------------------------------------------------------ accessors
 
     def accessor(self, index: int, use: str, types: tuple[str, ...], place: str,
-                 decode: bool = True) -> np.ndarray:
+                 decode: bool = True, cache: bool = True) -> np.ndarray:
         """Accessor ``index`` as a read-only array (count, n) or (count, n, n) for
         matrices, checked against the formats allowed for ``use`` (a FORMATS key) and
         ``types``. ``decode``: floats (normalized integers mapped to [0, 1] / [-1, 1]);
-        otherwise the integers as stored."""
+        otherwise the integers as stored. ``cache``: keep the array for the next use of
+        the accessor (False for big ones the caller only condenses, morph offsets)."""
         key = (index, use, types, decode)  # the checks depend on the use, so does the cache
-        if key not in self._accessors:
-            values = self._read_accessor(index, use, types, place, decode)
-            values.flags.writeable = False
+        if key in self._accessors:
+            return self._accessors[key]
+        values = self._read_accessor(index, use, types, place, decode)
+        values.flags.writeable = False
+        if cache:
             self._accessors[key] = values
-        return self._accessors[key]
+        return values
 
     def _read_accessor(self, index, use, types, place, decode) -> np.ndarray:
         where = f"accessor {index}"

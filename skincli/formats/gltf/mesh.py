@@ -9,12 +9,11 @@ identity inverse bind, so they move rigidly with it. All JOINTS_n / WEIGHTS_n se
 kept (K = 4 per set, padded with zero weights across primitives). Triangle strips and
 fans are unrolled; points and lines have no triangles (warned). Missing normals are
 computed from the faces, every normal is made unit, RGB colours get alpha 1, and glTF's
-v (down the image) becomes skincli's v = 0 at the bottom row (OBJ / OpenGL).
+v (down the image) becomes skincli's v = 0 at the bottom row (OBJ / OpenGL). Morph
+targets become ``Mesh.morphs``, one run of targets per mesh node (:mod:`.morphs`).
 """
 
 from __future__ import annotations
-
-import json
 
 import numpy as np
 
@@ -24,6 +23,7 @@ from .constants import (NORMALIZED_QUANTUM, PRIMITIVE_MODES, TRIANGLE_FAN, TRIAN
                         TRIANGLES)
 from .document import _Document
 from .materials import _material_group
+from .morphs import MorphRecords, MorphSlots, block_key, target_offsets
 from .scene import _SceneGraph, _skin_joint_nodes
 
 
@@ -78,10 +78,11 @@ def _inverse_binds(doc: _Document, accessor: int, count: int, place: str) -> np.
 class _MeshBuilder:
     """Vertex blocks and face groups gathered primitive by primitive."""
 
-    def __init__(self):
+    def __init__(self, slots: MorphSlots):
         self.blocks: list[dict] = []  # vertices, normals, uv, colors, indices, weights
         self.faces: list[np.ndarray] = []
         self.groups: list[MeshGroup] = []
+        self.morphs = MorphRecords(slots)
         self.vertex_count = 0
         self.face_count = 0
 
@@ -99,11 +100,11 @@ class _MeshBuilder:
         self.face_count += len(faces)
 
 
-def _mesh_and_skin(doc: _Document, scene: _SceneGraph):
+def _mesh_and_skin(doc: _Document, scene: _SceneGraph, slots: MorphSlots):
     """The one Mesh and Skin of every mesh node of the default scene (node-index order),
-    or (None, None) when it has none."""
+    or (None, None) when it has none; ``slots``: the nodes' morph target runs."""
     nodes = doc.array("nodes")
-    bones, builder, textures = _Bones(), _MeshBuilder(), {}
+    bones, builder, textures = _Bones(), _MeshBuilder(slots), {}
     for n in sorted(n for n in scene.order if "mesh" in nodes[n]):
         _add_node_primitives(doc, scene, n, bones, builder, textures)
     if not builder.blocks:
@@ -113,8 +114,9 @@ def _mesh_and_skin(doc: _Document, scene: _SceneGraph):
 
 def _add_node_primitives(doc: _Document, scene: _SceneGraph, n: int, bones: _Bones,
                          builder: _MeshBuilder, textures: dict) -> None:
-    """Node ``n``'s mesh primitives: their vertices (once per set of attribute accessors),
-    faces and material groups, bound to the node's skin or rigidly to the node."""
+    """Node ``n``'s mesh primitives: their vertices (once per set of attribute accessors
+    and morph targets), morph offsets, faces and material groups, bound to the node's
+    skin or rigidly to the node."""
     nodes = doc.array("nodes")
     place = f"node {n}"
     mesh_index = doc.reference(nodes[n], "mesh", "meshes", place)
@@ -128,13 +130,17 @@ def _add_node_primitives(doc: _Document, scene: _SceneGraph, n: int, bones: _Bon
             raise doc.error("TYPE_MISMATCH", "primitive must be an object", where)
         attributes = doc.field(primitive, "attributes", "object", where)
         skinned = _is_skinned(doc, skin_index, attributes, n, where)
-        key = json.dumps(attributes, sort_keys=True)
+        key = block_key(attributes, primitive)
         if key not in shared:
             first, count = (bones.skin(doc, skin_index, scene) if skinned
                             else bones.rigid(scene.joint_of[n]))
             block = _vertex_block(doc, attributes, skinned, count, where)
             block["indices"] = block["indices"] + first
             shared[key] = (builder.add_block(block), len(block["vertices"]))
+            if n in builder.morphs.slots.runs:
+                size = len(block["vertices"])
+                builder.morphs.add(doc, f"mesh {mesh_index}", builder.morphs.slots.runs[n][0],
+                                   shared[key][0], size, target_offsets(doc, primitive, size, where))
         offset, size = shared[key]
         faces = _faces(doc, primitive, size, where) + offset
         builder.add_faces(faces, _material_group(doc, primitive, where, textures))
@@ -247,7 +253,7 @@ def _assemble(builder: _MeshBuilder, bones: _Bones):
     if uv is not None:
         uv[:, 1] = 1.0 - uv[:, 1]  # glTF's v runs down the image; skincli's runs up (OBJ)
     colors = _optional(blocks, "colors", 4, 1.0)
-    mesh = Mesh(vertices, faces, normals, uv, colors, builder.groups)
+    mesh = Mesh(vertices, faces, normals, uv, colors, builder.groups, builder.morphs.targets())
     skin = Skin(indices, weights, np.array(bones.joints, np.int32),
                 np.concatenate(bones.inverse_bind))
     return mesh, skin

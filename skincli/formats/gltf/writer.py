@@ -6,11 +6,16 @@ order. One more root node holds the mesh and the skin (its own transform is iden
 the spec ignores it anyway). Bones that share a joint get a helper child node each,
 with an identity transform, because a glTF skin lists each joint once. Each MeshGroup
 becomes a primitive (all share the vertex accessors) with its base colour and texture.
-Clips become animations with one sampler per animated (joint, channel), keeping each
-channel's LINEAR / STEP / CUBICSPLINE mode; channels that stay at the rest pose are
-left out, as glTF then holds the node's own TRS. Everything is float32 (glTF's only
-float type), every bufferView starts on a 4-byte boundary. The component types, GLB
-magic and chunk ids and the names it writes are the reader's (:mod:`.constants`).
+Morph targets are written on every primitive as sparse accessors over the vertices
+they move, with ``mesh.weights`` (the defaults) and ``extras.targetNames``. Clips become
+animations with one sampler per animated (joint, channel), keeping each channel's
+LINEAR / STEP / CUBICSPLINE mode; channels that stay at the rest pose are left out, as
+glTF then holds the node's own TRS. A clip's morph weights become one ``weights``
+channel on the mesh node (one mode for all targets: mixed linear and cubic targets are
+written as CUBICSPLINE, a straight segment being a cubic; mixed with step they cannot).
+Everything is float32 (glTF's only float type), every bufferView starts on a 4-byte
+boundary. The component types, GLB magic and chunk ids and the names it writes are the
+reader's (:mod:`.constants`).
 """
 
 from __future__ import annotations
@@ -21,7 +26,7 @@ import struct
 import numpy as np
 
 from ...errors import SkincliError
-from ...model import CUBICSPLINE, LINEAR, Clip, Mesh
+from ...model import CUBICSPLINE, LINEAR, STEP, Clip, Mesh
 from ...rig import Rig
 from ..text import atomic_write_bytes
 from .constants import (ARRAY_BUFFER, CHUNK_BIN, CHUNK_JSON, COMPONENT_DTYPES,
@@ -64,9 +69,8 @@ def gltf_document(rig: Rig) -> tuple[dict, bytearray]:
     nodes = _joint_nodes(rig)
     document = {"asset": {"version": "2.0", "generator": "skincli"}, "scene": 0,
                 "nodes": nodes, "scenes": [{"nodes": _roots(rig)}]}
-    if rig.mesh is not None:
-        _add_mesh(document, rig, buffers)
-    animations = [_animation(rig, clip, buffers) for clip in rig.animations]
+    mesh_node = _add_mesh(document, rig, buffers) if rig.mesh is not None else None
+    animations = [_animation(rig, clip, buffers, mesh_node) for clip in rig.animations]
     if animations:
         document["animations"] = animations
     document.update(buffers.json())
@@ -100,6 +104,26 @@ class _Buffers:
         if bounds:
             accessor["min"] = [float(v) for v in stored.min(axis=0)]
             accessor["max"] = [float(v) for v in stored.max(axis=0)]
+        self.accessors.append(accessor)
+        return len(self.accessors) - 1
+
+    def sparse_vec3(self, count: int, indices: np.ndarray, values: np.ndarray) -> int:
+        """A float32 VEC3 accessor of ``count`` elements, zero but for ``values`` (N, 3)
+        at the increasing ``indices`` (N,), stored sparse, with its min and max."""
+        stored = np.ascontiguousarray(values, "<f4").reshape(-1, 3)
+        accessor = {"componentType": FLOAT, "count": int(count), "type": "VEC3"}
+        low = stored.min(axis=0, initial=0.0) if len(stored) else np.zeros(3)
+        high = stored.max(axis=0, initial=0.0) if len(stored) else np.zeros(3)
+        if len(stored) == count:  # every element given: min and max are theirs alone
+            low, high = stored.min(axis=0), stored.max(axis=0)
+        accessor["min"], accessor["max"] = [float(v) for v in low], [float(v) for v in high]
+        if len(stored):
+            index_type = UNSIGNED_SHORT if count <= 65536 else UNSIGNED_INT
+            index_bytes = np.asarray(indices, COMPONENT_DTYPES[index_type]).tobytes()
+            accessor["sparse"] = {"count": len(stored),
+                                  "indices": {"bufferView": self.view(index_bytes),
+                                              "componentType": index_type},
+                                  "values": {"bufferView": self.view(stored.tobytes())}}
         self.accessors.append(accessor)
         return len(self.accessors) - 1
 
@@ -155,7 +179,8 @@ def _bone_nodes(document: dict, rig: Rig) -> list[int]:
 # ---------------------------------------------------------------- mesh and skin
 
 
-def _add_mesh(document: dict, rig: Rig, buffers: _Buffers) -> None:
+def _add_mesh(document: dict, rig: Rig, buffers: _Buffers) -> int:
+    """The mesh, its skin and materials, on a node of its own; -> that node's index."""
     mesh = rig.mesh
     attributes = {"POSITION": buffers.accessor(mesh.vertices, target=ARRAY_BUFFER, bounds=True),
                   "NORMAL": buffers.accessor(_unit_normals(mesh.normals), target=ARRAY_BUFFER)}
@@ -172,10 +197,33 @@ def _add_mesh(document: dict, rig: Rig, buffers: _Buffers) -> None:
         node["skin"] = 0
     materials, images = _materials(rig, buffers)
     document["meshes"] = [{"name": rig.name, "primitives": _primitives(mesh, attributes, buffers)}]
+    if mesh.morphs is not None and mesh.morphs.count:
+        _add_morph_targets(document["meshes"][0], mesh, buffers)
     document["materials"] = materials
     document.update(images)
     document["nodes"].append(node)
     document["scenes"][0]["nodes"].append(len(document["nodes"]) - 1)
+    return len(document["nodes"]) - 1
+
+
+def _add_morph_targets(gltf_mesh: dict, mesh: Mesh, buffers: _Buffers) -> None:
+    """Every primitive's targets (the same accessors: primitives share their vertices),
+    the default weights and the targets' names."""
+    morphs = mesh.morphs
+    order = np.argsort(morphs.vertices, kind="stable")  # sparse indices must increase
+    vertices = morphs.vertices[order]
+    targets = []
+    for m in range(morphs.count):
+        target = {"POSITION": buffers.sparse_vec3(mesh.vertex_count, vertices,
+                                                  morphs.positions[m][order])}
+        if morphs.normals is not None:
+            target["NORMAL"] = buffers.sparse_vec3(mesh.vertex_count, vertices,
+                                                   morphs.normals[m][order])
+        targets.append(target)
+    for primitive in gltf_mesh["primitives"]:
+        primitive["targets"] = targets
+    gltf_mesh["weights"] = [float(w) for w in morphs.defaults]
+    gltf_mesh["extras"] = {"targetNames": list(morphs.names)}
 
 
 def _primitives(mesh: Mesh, attributes: dict, buffers: _Buffers) -> list[dict]:
@@ -261,26 +309,57 @@ def _png(pixels: np.ndarray) -> bytes:
 # ---------------------------------------------------------------- animations
 
 
-def _animation(rig: Rig, clip: Clip, buffers: _Buffers) -> dict:
+def _animation(rig: Rig, clip: Clip, buffers: _Buffers, mesh_node: int | None) -> dict:
     times = clip.times.astype(np.float32)
     if np.any(np.diff(times) <= 0):
         raise SkincliError(f"clip {clip.name!r}: key times closer than float32 can hold",
                            code="ACCESSOR_ANIMATION_INPUT_NON_INCREASING")
-    input_accessor = None
+    tracks = list(_animated_tracks(rig, clip))
+    morphs = rig.mesh.morphs if rig.mesh is not None else None
+    if clip.morph_weights is not None and morphs is not None and morphs.count:
+        tracks.append(("weights", mesh_node, *_weights_output(clip)))
+    if not tracks:
+        # A clip that holds the rest pose still needs a channel to exist in glTF.
+        tracks.append(("rotation", 0, STEP, clip.rotations[:, 0]))
+    input_accessor = buffers.accessor(times[:, None], bounds=True)
     samplers, channels = [], []
-    for path, joint, mode, output in _animated_tracks(rig, clip):
-        if input_accessor is None:
-            input_accessor = buffers.accessor(times[:, None], bounds=True)
+    for path, node, mode, output in tracks:
         samplers.append({"input": input_accessor, "interpolation": INTERPOLATION_NAMES[mode],
                          "output": buffers.accessor(output)})
-        channels.append({"sampler": len(samplers) - 1, "target": {"node": joint, "path": path}})
-    if not channels:
-        # A clip that holds the rest pose still needs a channel to exist in glTF.
-        input_accessor = buffers.accessor(times[:, None], bounds=True)
-        samplers.append({"input": input_accessor, "interpolation": "STEP",
-                         "output": buffers.accessor(clip.rotations[:, 0])})
-        channels.append({"sampler": 0, "target": {"node": 0, "path": "rotation"}})
+        channels.append({"sampler": len(samplers) - 1, "target": {"node": node, "path": path}})
     return {"name": clip.name, "samplers": samplers, "channels": channels}
+
+
+def _weights_output(clip: Clip) -> tuple[int, np.ndarray]:
+    """(mode, sampler output (K, 1)) of a clip's morph weights: M values per key, or for
+    CUBICSPLINE M in-tangents, M values and M out-tangents per key."""
+    weights, modes = clip.morph_weights, clip.morph_interpolation
+    if np.all(modes == modes[0]) and (modes[0] != CUBICSPLINE or clip.morph_tangents):
+        mode = int(modes[0])
+        if mode != CUBICSPLINE:
+            return mode, weights.reshape(-1, 1)
+        tangent_in, tangent_out = clip.morph_tangents
+    elif np.any(modes == STEP):
+        raise SkincliError(f"clip {clip.name!r}: glTF animates a mesh's morph weights with one "
+                           "interpolation, and these mix step with linear or cubic",
+                           code="ANIMATION_MIXED_MORPH_INTERPOLATION")
+    else:
+        mode = CUBICSPLINE
+        tangent_in, tangent_out = _linear_tangents(clip.times, weights)
+        if clip.morph_tangents is not None:
+            cubic = modes == CUBICSPLINE
+            tangent_in[:, cubic] = clip.morph_tangents[0][:, cubic]
+            tangent_out[:, cubic] = clip.morph_tangents[1][:, cubic]
+    return mode, np.stack([tangent_in, weights, tangent_out], axis=1).reshape(-1, 1)
+
+
+def _linear_tangents(times: np.ndarray, values: np.ndarray):
+    """(in, out) tangents (F, M) per second that make each cubic segment the straight
+    line between its keys (a Hermite with both tangents the chord's slope)."""
+    slopes = np.diff(values, axis=0) / np.diff(times)[:, None]
+    tangent_in, tangent_out = np.zeros_like(values), np.zeros_like(values)
+    tangent_in[1:], tangent_out[:-1] = slopes, slopes
+    return tangent_in, tangent_out
 
 
 def _animated_tracks(rig: Rig, clip: Clip):
