@@ -167,9 +167,10 @@ class Skin:
 @dataclass(eq=False)
 class MeshGroup:
     """A run of triangles with one material: faces[start:stop]. double_sided: back
-    faces are drawn (lit with the flipped normal); otherwise they are culled, as glTF's
-    doubleSided false asks. None: the format does not say (OBJ), drawn double-sided
-    unless the surface is closed."""
+    faces are drawn (lit with the flipped normal); False: they are culled, as glTF's
+    doubleSided false asks. None: the format does not say (OBJ, FBX), drawn double-sided.
+    (Where culling cannot change the picture, a closed opaque surface, it is culled anyway:
+    ``render.gl.draws_back_faces``.)"""
 
     start: int
     stop: int

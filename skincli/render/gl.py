@@ -113,7 +113,7 @@ class Renderer:
             texture = pr.Texture(source=image, source_channels="RGBA" if image.shape[-1] == 4 else "RGB")
         return pr.MetallicRoughnessMaterial(
             baseColorFactor=color, baseColorTexture=texture, metallicFactor=0.0,
-            roughnessFactor=0.7, doubleSided=not closed,
+            roughnessFactor=0.7, doubleSided=draws_back_faces(group, closed, color[3]),
             alphaMode="BLEND" if color[3] < 1.0 else "OPAQUE")
 
     def set_skeleton(self, pairs: np.ndarray, widths: np.ndarray, spheres: np.ndarray,
@@ -330,6 +330,16 @@ def _flat_quad(pr, extent, height: float, texture, opaque: bool):
         doubleSided=True, alphaMode="OPAQUE" if opaque else "BLEND")
     return pr.Primitive(positions=corners, normals=np.tile([0.0, 1.0, 0.0], (4, 1)), texcoord_0=uv,
                         indices=np.array([[0, 2, 1], [0, 3, 2]]), material=material)
+
+
+def draws_back_faces(group, closed: bool, opacity: float) -> bool:
+    """Whether a group's back faces are drawn (lit from their own side): glTF's
+    doubleSided, or always for a format without the flag (OBJ), except where culling them
+    cannot change the picture and halves the shading: an opaque surface that is closed
+    and wound outward, seen from outside, shows no back face."""
+    if group.double_sided is False:
+        return False  # single-sided: culled, as the Khronos sample viewer does
+    return not (closed and opacity >= 1.0)
 
 
 def _plain(pr, rgb, opacity: float = 1.0):

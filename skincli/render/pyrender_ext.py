@@ -1,9 +1,9 @@
 """pyrender, adapted to how skincli draws, by subclassing three of its classes:
 
-- ``Renderer`` (pyrender.renderer.Renderer): five changes, each explained at its method
+- ``Renderer`` (pyrender.renderer.Renderer): six changes, each explained at its method
   (the shader cache in ``ProgramCache``): unlit primitives, primitives drawn in front,
-  a framebuffer multisampled only when asked, a colour-only read-back, and shader
-  programs compiled once per renderer;
+  a framebuffer multisampled only when asked, a colour-only read-back, shader programs
+  compiled once per renderer, and back faces lit from behind (``TwoSidedProgram``);
 - ``OffscreenRenderer`` (pyrender.OffscreenRenderer): pyrender's offscreen context
   (OSMesa or EGL) whose renderer is that ``Renderer``, drawn with ``render_offscreen``;
 - ``OrderedScene`` (pyrender.Scene): mesh and light nodes in the order they were added.
@@ -29,11 +29,34 @@ if "pyrender" not in sys.modules:
     raise ImportError("skincli.render.pyrender_ext is imported only after "
                       "skincli.render.backend.import_pyrender, which binds OpenGL first")
 
+import os  # noqa: E402
+
 import numpy as np  # noqa: E402
 import pyrender  # noqa: E402
 from OpenGL import GL  # noqa: E402
 from pyrender import RenderFlags  # noqa: E402
-from pyrender.shader_program import ShaderProgramCache  # noqa: E402
+from pyrender.shader_program import ShaderProgram, ShaderProgramCache  # noqa: E402
+
+# The line of pyrender's mesh.frag that takes the surface normal, and what follows it here.
+_SHADED_NORMAL = "vec3 n = normalize(get_normal());"
+_FACING_NORMAL = _SHADED_NORMAL + "\n    if (!gl_FrontFacing) n = -n;"
+
+
+class TwoSidedProgram(ShaderProgram):
+    """pyrender's shader program with one line added to the lit mesh shader: a back
+    face is lit with its normal flipped. Only faces of double-sided materials reach the
+    shader from behind (pyrender culls the others), and glTF asks that they be lit as
+    seen from their own side, as the Khronos sample viewer does; pyrender lit them with
+    the front's normal, so a plane seen from behind was black."""
+
+    def _load(self, shader_filename):
+        text = super()._load(shader_filename)
+        if os.path.basename(shader_filename) != "mesh.frag":
+            return text
+        if _SHADED_NORMAL not in text:
+            raise RuntimeError("pyrender's mesh.frag has changed: skincli's back-face "
+                               "lighting (pyrender_ext.TwoSidedProgram) must be checked")
+        return text.replace(_SHADED_NORMAL, _FACING_NORMAL)
 
 
 class ProgramCache(ShaderProgramCache):
@@ -56,10 +79,11 @@ class ProgramCache(ShaderProgramCache):
             self.hits += 1
         else:
             self.misses += 1
-            # pyrender's own look-up misses too: it compiles the program and keeps it where
-            # its clear() (on delete) frees it.
-            self._programs[key] = super().get_program(vertex_shader, fragment_shader,
-                                                      geometry_shader, defines)
+            files = [None if name is None else os.path.join(self.shader_dir, name)
+                     for name in (vertex_shader, fragment_shader, geometry_shader)]
+            program = TwoSidedProgram(*files, defines=defines or {})
+            # Kept where pyrender's clear() (on delete) frees its programs.
+            self._program_cache[key] = self._programs[key] = program
         return self._programs[key]
 
     def clear(self):

@@ -1,10 +1,12 @@
 """glTF materials -> skincli's MeshGroup colour, texture and name.
 
 Only what skincli draws is read: ``pbrMetallicRoughness.baseColorFactor`` (RGBA, default
-white) and the image of ``baseColorTexture``, decoded to (H, W, 3|4) uint8 with its top
-row first (grey becomes RGB, 16-bit and float images are scaled to 8 bits). Each texture
-is decoded once per file. An image that cannot be read or decoded is not an error: the
-texture is left out with an IMAGE_UNREADABLE warning and the base colour is still drawn.
+white), ``doubleSided`` (default false: back faces culled; a primitive without a material
+is single-sided too, glTF's default material) and the image of ``baseColorTexture``,
+decoded to (H, W, 3|4) uint8 with its top row first (grey becomes RGB, 16-bit and float
+images are scaled to 8 bits). Each texture is decoded once per file. An image that cannot
+be read or decoded is not an error: the texture is left out with an IMAGE_UNREADABLE
+warning and the base colour is still drawn.
 """
 
 from __future__ import annotations
@@ -21,9 +23,10 @@ def _material_group(doc: _Document, primitive: dict, where: str, textures: dict)
     decoded textures by index."""
     material_index = doc.reference(primitive, "material", "materials", where, None)
     if material_index is None:
-        return MeshGroup(0, 0)
+        return MeshGroup(0, 0, double_sided=False)  # glTF's default material is single-sided
     place = f"material {material_index}"
     material = doc.entry("materials", material_index)
+    double_sided = doc.field(material, "doubleSided", "bool", place, False)
     pbr = doc.field(material, "pbrMetallicRoughness", "object", place, {})
     color = doc.field(pbr, "baseColorFactor", 4, place, [1.0, 1.0, 1.0, 1.0])
     info = doc.field(pbr, "baseColorTexture", "object", place, None)
@@ -35,7 +38,7 @@ def _material_group(doc: _Document, primitive: dict, where: str, textures: dict)
         texture = textures[texture_index]
     name = material.get("name")
     return MeshGroup(0, 0, tuple(float(c) for c in color), texture,
-                     name if isinstance(name, str) else "")
+                     name if isinstance(name, str) else "", double_sided)
 
 
 def _texture(doc: _Document, index: int) -> np.ndarray | None:

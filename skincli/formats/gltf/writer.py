@@ -288,7 +288,8 @@ def _materials(rig: Rig, buffers: _Buffers) -> tuple[list[dict], dict]:
                                "mimeType": "image/png"})
                 textures[key] = len(images) - 1
             pbr["baseColorTexture"] = {"index": textures[key]}
-        material = {"pbrMetallicRoughness": pbr, "doubleSided": True}
+        # A format without the flag (OBJ) is drawn double-sided: written so.
+        material = {"pbrMetallicRoughness": pbr, "doubleSided": group.double_sided is not False}
         if group.name:
             material["name"] = group.name
         materials.append(material)
