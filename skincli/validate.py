@@ -110,9 +110,10 @@ def skin_weights(indices, weights, bone_count: int, file, findings: Findings | N
                  unused_may_be_out_of_range: bool = False):
     """-> (indices (V, K) int32, weights (V, K) float64 rows summing to 1).
 
-    Errors: a non-finite weight, an index outside 0..bone_count-1 (glTF lets a slot of
-    weight 0 name any joint: ``unused_may_be_out_of_range``, such slots become 0), a
-    negative weight, a vertex whose weights are all zero. A row whose sum is off 1 by
+    Errors: a non-finite weight, an index that is not a whole number or lies outside
+    0..bone_count-1 (with ``unused_may_be_out_of_range``, glTF's, a slot of weight 0
+    that does so is only a warning: invalid, harmless; such slots become 0), a negative
+    weight, a vertex whose weights are all zero. A row whose sum is off 1 by
     more than ``tolerance`` is renormalized with one warning (every row is renormalized,
     as Blender does). ``place(v)`` names vertex v."""
     weights = finite(np.asarray(weights, dtype=np.float64), file, place, "weight")
@@ -129,6 +130,12 @@ def skin_weights(indices, weights, bone_count: int, file, findings: Findings | N
         raise SkincliError(f"{vertex(v)}uses joint {indices[v, k]:g}, outside the skin's "
                            f"{bone_count} joints (0..{bone_count - 1})", file, _at(place, v),
                            "ACCESSOR_JOINTS_INDEX_OOB")
+    if outside.any() and findings is not None:
+        v = _first(outside)
+        findings.warn("ACCESSOR_JOINTS_INDEX_OOB", f"{int(outside.any(axis=1).sum())} vertices "
+                      f"name joints outside the skin's {bone_count} with weight 0 (first: "
+                      f"{vertex(v)}joint {indices[v][outside[v]][0]:g}); invalid glTF, "
+                      "harmless: ignored", _at(place, v), file=file)
     indices = np.where(outside, 0, indices).astype(np.int32)
     if np.any(weights < 0):
         v = _first(weights < 0)

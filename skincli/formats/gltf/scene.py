@@ -47,9 +47,9 @@ def _add_roots_of_skin_joints(doc: _Document, nodes: list[dict], roots: list[int
     nodes use: a skin's joints must be drawn even when they hang outside the scene."""
     for skin_node in in_scene:
         if "skin" in nodes[skin_node] and "mesh" in nodes[skin_node]:
-            skin = doc.entry("skins", doc.reference(nodes[skin_node], "skin", "skins",
-                                                    f"node {skin_node}"))
-            for joint in _skin_joint_nodes(doc, skin, len(nodes), f"node {skin_node} skin"):
+            index = doc.reference(nodes[skin_node], "skin", "skins", f"node {skin_node}")
+            skin = doc.entry("skins", index)
+            for joint in _skin_joint_nodes(doc, skin, len(nodes), f"skin {index}"):
                 top = joint
                 while top in parent_of:
                     top = parent_of[top]
@@ -58,7 +58,8 @@ def _add_roots_of_skin_joints(doc: _Document, nodes: list[dict], roots: list[int
 
 
 def _skin_joint_nodes(doc: _Document, skin: dict, node_count: int, place: str) -> list[int]:
-    """A skin's ``joints``: a non-empty list of node indices."""
+    """A skin's ``joints``: a non-empty list of distinct node indices (the spec asks
+    them unique: a vertex's joint index would name two bind matrices)."""
     joints = doc.field(skin, "joints", "array", place)
     if not joints:
         raise doc.error("INVALID_VALUE", "skin has no joints", place)
@@ -66,7 +67,13 @@ def _skin_joint_nodes(doc: _Document, skin: dict, node_count: int, place: str) -
         if not _is_int(joint) or not 0 <= joint < node_count:
             raise doc.error("UNRESOLVED_REFERENCE", f"joint {_short(joint)} is not a node index",
                             place)
-    return [int(j) for j in joints]
+    joints = [int(j) for j in joints]
+    if len(set(joints)) < len(joints):
+        second = next(k for k, j in enumerate(joints) if j in joints[:k])
+        first = joints.index(joints[second])
+        raise doc.error("DUPLICATE_ELEMENTS", f"joints list node {joints[second]} twice "
+                        f"(entries {first} and {second})", place)
+    return joints
 
 
 def _node_children(doc: _Document, nodes: list[dict]):
