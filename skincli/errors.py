@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 @dataclass(frozen=True)
 class Finding:
     code: str
-    severity: str  # "error" or "warning"
+    severity: str  # "error", "warning" or "note"
     message: str
     file: str | None = None
     place: str | None = None
@@ -46,14 +46,23 @@ class SkincliError(Exception):
 
 @dataclass
 class Findings:
-    """Warnings gathered while reading one file; errors raise at once."""
+    """Warnings and notes gathered while reading one file; errors raise at once. A
+    warning is a repair (``--strict`` refuses it); a note says how a valid input was read
+    where a reader could wonder (``inspect --check`` lists it; nothing refuses it)."""
 
     file: str | None = None
     items: list[Finding] = field(default_factory=list)
 
     def warn(self, code: str, message: str, place: str | None = None,
              file: str | None = None) -> None:
-        self.items.append(Finding(code, "warning", message, str(file or self.file or "") or None,
+        self._add("warning", code, message, place, file)
+
+    def note(self, code: str, message: str, place: str | None = None,
+             file: str | None = None) -> None:
+        self._add("note", code, message, place, file)
+
+    def _add(self, severity, code, message, place, file) -> None:
+        self.items.append(Finding(code, severity, message, str(file or self.file or "") or None,
                                   None if place is None else str(place)))
 
 

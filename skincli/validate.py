@@ -69,24 +69,28 @@ def finite(values, file, place: Place = None, what: str = "value") -> np.ndarray
 
 def unit_quaternions(q, file, findings: Findings | None, place: Place = None,
                      code: str = "QUATERNION_NON_UNIT", what: str = "rotation",
-                     tolerance: float = QUATERNION_TOLERANCE) -> np.ndarray:
+                     tolerance: float = QUATERNION_TOLERANCE,
+                     name: Callable[[int], str] | None = None) -> np.ndarray:
     """Quaternions (..., 4) normalized. A zero (or non-finite) one is an error naming the
     first of them (``place`` gets its flat index over the leading axes); norms off 1 by
-    more than ``tolerance`` are one warning."""
+    more than ``tolerance`` are one warning. ``name(k)`` says which quaternion the flat
+    index k is in the file's words ("clip 'walk' frame 3, joint 'knee'"); by default
+    ``what`` and k."""
     q = np.asarray(q, dtype=np.float64)
     flat = finite(q.reshape(-1, 4), file, place, what)
+    if name is None:
+        name = (lambda k: f"{what} {k}") if len(flat) > 1 else (lambda k: what)  # noqa: E731
     norms = np.linalg.norm(flat, axis=1)
     zero = norms < 1e-12
     if zero.any():
         k = int(np.flatnonzero(zero)[0])
-        key = f" {k}" if len(flat) > 1 else ""
-        raise SkincliError(f"{what}{key} is a zero quaternion, not a rotation", file,
+        raise SkincliError(f"{name(k)}: a zero quaternion, not a rotation", file,
                            _at(place, k), "QUATERNION_ZERO")
     off = np.abs(norms - 1.0) > tolerance
     if off.any() and findings is not None:
         k = int(np.flatnonzero(off)[0])
         findings.warn(code, f"{int(off.sum())} {what} quaternion(s) not of unit length (first: "
-                      f"{k}, length {norms[k]:.6g}); normalized", _at(place, k), file=file)
+                      f"{name(k)}, length {norms[k]:.6g}); normalized", _at(place, k), file=file)
     return quat.renormalize(flat).reshape(q.shape)  # unit ones keep their exact bits
 
 
@@ -120,9 +124,12 @@ def skin_weights(indices, weights, bone_count: int, file, findings: Findings | N
     # A place that names the vertex itself needs no "vertex v" in the sentence.
     vertex = (lambda v: "") if callable(place) else (lambda v: f"vertex {v} ")  # noqa: E731
     indices = np.asarray(indices)
+    if np.issubdtype(indices.dtype, np.floating) and np.any(indices != np.round(indices)):
+        v = _first(indices != np.round(indices))
+        k = int(np.flatnonzero(indices[v] != np.round(indices[v]))[0])
+        raise SkincliError(f"{vertex(v)}joint index {indices[v, k]:g} is not a whole number",
+                           file, _at(place, v), "FILE_SYNTAX")
     outside = (indices < 0) | (indices >= bone_count)
-    if np.issubdtype(indices.dtype, np.floating):
-        outside |= indices != np.round(indices)
     counted = outside & (weights != 0) if unused_may_be_out_of_range else outside
     if counted.any():
         v = _first(counted)

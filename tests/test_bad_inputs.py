@@ -60,7 +60,7 @@ def results(tmp_path_factory):
         folder = root / entry["file"]
         runs = {"check": (["inspect", "--check", "--json", *rig], None)}
         for name, strict in (("export", []), ("strict", ["--strict"])):
-            if name == "strict" and entry["severity"] != "warning":
+            if name == "strict" and entry["severity"] not in ("warning", "note"):
                 continue
             out = folder / name
             out.mkdir(parents=True)
@@ -78,6 +78,7 @@ def ids(entries):
 
 ERRORS = [e for e in MANIFEST if e["severity"] == "error"]
 WARNINGS = [e for e in MANIFEST if e["severity"] == "warning"]
+NOTES = [e for e in MANIFEST if e["severity"] == "note"]
 FINE = [e for e in MANIFEST if e["severity"] == "ok"]
 
 
@@ -166,6 +167,32 @@ def test_repairs_that_need_no_word_read_silently(results, entry):
     assert check.returncode == 0 and json.loads(check.stdout)["findings"] == []
     exported, out = runs["export"]
     assert exported.returncode == 0 and exported.stderr.strip() == f"wrote {out / 'out.npz'}"
+
+
+@pytest.mark.slow  # about 250 runs of the command, two at a time
+@pytest.mark.parametrize("entry", NOTES, ids=ids(NOTES))
+def test_notes_are_listed_by_check_and_refused_by_nothing(results, entry):
+    runs = results[entry["file"]]
+    check, _ = runs["check"]
+    assert check.returncode == 0, check.stderr
+    findings = json.loads(check.stdout)["findings"]
+    assert [(f["severity"], f["code"]) for f in findings] == [("note", entry["code"])]
+    assert place_matches(findings[0]["place"], entry["place"])
+    for name in ("export", "strict"):
+        result, out = runs[name]
+        assert result.returncode == 0 and result.stderr.strip() == f"wrote {out / 'out.npz'}"
+
+
+def test_check_prints_a_note_and_says_there_is_no_problem(capsys):
+    from skincli.cli import main
+
+    skeleton = BAD / "skel_child_first.skel"
+    status = main(["inspect", "--check", str(ARM), "--skeleton-file", str(skeleton)])
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert status in (0, None)
+    assert lines[0].startswith(f"note: {skeleton}: joints are not listed parents first")
+    assert "wrist, elbow" not in lines[0] and "shoulder, elbow, wrist" in lines[0]
+    assert lines[0].endswith("[SKELETON_REORDERED]") and lines[1].endswith("no problems found")
 
 
 def load_case(entry):

@@ -1,8 +1,9 @@
 """Fuzzing the readers: valid files of every format (tests/data/arm's native files, the
-glTF model of tests/data/bad/make_bad.py, the arm written as GLB by skincli, BVH, and
-the ../shared fixtures when present) mutated by byte flips, truncation at section
-starts, numbers replaced by NaN / huge / negative values, lines deleted or repeated,
-JSON fields deleted or given other values, binary buffer elements overwritten.
+glTF model of tests/data/bad/make_bad.py with and without a morph target, the arm written
+as GLB by skincli, BVH, and the ../shared fixtures when present) mutated by byte flips,
+truncation at section starts, numbers replaced by NaN / huge / negative values, lines
+deleted or repeated, JSON fields deleted or given other values, binary buffer elements
+overwritten.
 
 The property: reading either raises SkincliError (one line, naming a file) or gives a
 rig that keeps every invariant of the model, checked here independently of
@@ -78,6 +79,8 @@ def check_invariants(rig) -> None:
         V = mesh.vertex_count
         assert np.all(np.isfinite(mesh.vertices)) and np.all(np.isfinite(mesh.normals))
         assert mesh.faces.size == 0 or (mesh.faces.min() >= 0 and mesh.faces.max() < V)
+    if rig.mesh is not None and rig.mesh.morphs is not None:
+        check_morph_invariants(rig)
     if rig.skin is not None:
         skin = rig.skin
         assert rig.mesh is not None and skin.indices.shape == skin.weights.shape
@@ -88,6 +91,24 @@ def check_invariants(rig) -> None:
         np.testing.assert_allclose(skin.weights.sum(axis=1), 1.0, atol=1e-9)
         assert np.all(np.isfinite(skin.inverse_bind))
         assert np.all(np.abs(np.linalg.det(skin.inverse_bind[:, :3, :3])) > 0)
+
+
+def check_morph_invariants(rig) -> None:
+    """Morph targets over distinct mesh vertices, finite, one default weight per target,
+    and every clip's weights (F, M) finite with a mode per target."""
+    morphs, V = rig.mesh.morphs, rig.mesh.vertex_count
+    M, N = morphs.count, len(morphs.vertices)
+    assert morphs.positions.shape == (M, N, 3) and np.all(np.isfinite(morphs.positions))
+    assert morphs.normals is None or (morphs.normals.shape == (M, N, 3)
+                                      and np.all(np.isfinite(morphs.normals)))
+    assert N == 0 or (morphs.vertices.min() >= 0 and morphs.vertices.max() < V)
+    assert np.all(np.diff(morphs.vertices) > 0) and len(morphs.names) == M
+    assert morphs.defaults.shape == (M,) and np.all(np.isfinite(morphs.defaults))
+    for clip in rig.animations:
+        if clip.morph_weights is not None:
+            assert clip.morph_weights.shape == (clip.frame_count, M)
+            assert np.all(np.isfinite(clip.morph_weights))
+            assert clip.morph_interpolation.shape == (M,) and np.all(clip.morph_interpolation <= 2)
 
 
 def must_fail_cleanly_or_hold(load, outcomes: Counter) -> None:
@@ -285,8 +306,12 @@ def make_bad():
     return make_bad
 
 
-def generated_model() -> tuple[dict, list[bytes]]:
-    model = make_bad().Model()
+def generated_model(morphs: bool = False) -> tuple[dict, list[bytes]]:
+    """make_bad's skinned quad; ``morphs``: with its morph target and weights channel."""
+    bad = make_bad()
+    model = bad.Model()
+    if morphs:
+        bad.morph(weights=[0.25])(model)
     model.doc["buffers"] = [{"byteLength": len(model.blob)}]
     return model.doc, [bytes(model.blob)]
 
@@ -374,7 +399,8 @@ def test_native_files(work, name, examples):
 
 @pytest.fixture(scope="module")
 def models(work):
-    found = {"generated": generated_model(), "arm": parse_glb(arm_as_glb(work))}
+    found = {"generated": generated_model(), "morphs": generated_model(morphs=True),
+             "arm": parse_glb(arm_as_glb(work))}
     return {**found, **shared_models()}
 
 

@@ -74,11 +74,11 @@ def _print_findings(source, findings, as_json):
     if as_json:
         click.echo(json.dumps({"source": source, "findings": [f.as_dict() for f in findings]},
                               indent=2))
-    elif not findings:
+        return
+    for f in findings:
+        click.echo(f"{f.severity}: {f.line()} [{f.code}]")
+    if all(f.severity == "note" for f in findings):  # notes say how a valid input reads
         click.echo(f"{source}: no problems found")
-    else:
-        for f in findings:
-            click.echo(f"{f.severity}: {f.line()} [{f.code}]")
 
 
 _FILE_LABELS = {"format": "format", "creator": "creator", "application": "application",

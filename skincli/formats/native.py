@@ -34,33 +34,29 @@ MAX_INFLUENCES = 64
 
 
 def read_skeleton(path, findings: Findings | None = None):
-    """-> (Skeleton, inverse_bind (J, 4, 4)). Joints may be listed in any order; they
-    are reordered once so that parents come first."""
+    """-> (Skeleton, inverse_bind (J, 4, 4)). A file that lists every parent before its
+    children keeps its order; any other is reordered depth first, with a note naming
+    the order that the weights' joint indices and the clips' frame lines then follow."""
     lines = Lines.open(path, SKELETON_VERSION)
     count = lines.header_int("joints", MAX_JOINTS)
+    if count == 0:
+        raise lines.error(lines.line_no, "the skeleton declares no joints", "SKELETON_EMPTY")
     names, parent_names, values, where = [], [], [], []
     for _ in range(count):
         line_no, fields = lines.next_fields(f"joint {len(names)}")
-        if fields[0] != "joint" or len(fields) not in (10, 13):
-            raise lines.error(line_no, "expected 'joint NAME PARENT tx ty tz qx qy qz qw "
-                              "[sx sy sz]'", "SKELETON_SYNTAX")
-        if fields[1] in names:
-            raise lines.error(line_no, f"joint {fields[1]!r} declared twice", "SKELETON_DUPLICATE_JOINT")
+        _check_joint_line(lines, line_no, fields, names)
         names.append(fields[1])
         parent_names.append(fields[2])
         values.append(lines.floats(line_no, fields[3:]))
         where.append(line_no)
     lines.expect_end()
-    parents = []
-    for name, parent, line_no in zip(names, parent_names, where):
-        if parent == "-":
-            parents.append(-1)
-        elif parent in names:
-            parents.append(names.index(parent))
-        else:
-            raise lines.error(line_no, f"joint {name!r}: unknown parent {parent!r}",
-                              "SKELETON_UNKNOWN_PARENT")
+    parents = [_parent_index(lines, name, parent, names, line_no)
+               for name, parent, line_no in zip(names, parent_names, where)]
     order = validate.parents_first(parents, names, lines.path, None, "SKELETON_CYCLE")
+    if any(parent >= j for j, parent in enumerate(parents)):
+        _note_reordered(findings, lines.path, [names[j] for j in order])
+    else:
+        order = list(range(count))  # parents first already: the written order is kept
     names = [names[j] for j in order]
     remap = np.empty(len(order), np.int32)
     remap[order] = np.arange(len(order))
@@ -70,12 +66,42 @@ def read_skeleton(path, findings: Findings | None = None):
     return skeleton_from_inverse_bind(names, parents, inverse_bind), inverse_bind
 
 
+def _check_joint_line(lines: "Lines", line_no: int, fields: list[str], names: list[str]) -> None:
+    if fields[0] != "joint" or len(fields) not in (10, 13):
+        raise lines.error(line_no, "expected 'joint NAME PARENT tx ty tz qx qy qz qw "
+                          "[sx sy sz]'", "SKELETON_SYNTAX")
+    if fields[1] == "-":
+        raise lines.error(line_no, "a joint cannot be named '-': it marks a root's parent",
+                          "SKELETON_RESERVED_NAME")
+    if fields[1] in names:
+        raise lines.error(line_no, f"joint {fields[1]!r} declared twice", "SKELETON_DUPLICATE_JOINT")
+
+
+def _parent_index(lines: "Lines", name: str, parent: str, names: list[str], line_no: int) -> int:
+    if parent == "-":
+        return -1
+    if parent not in names:
+        raise lines.error(line_no, f"joint {name!r}: unknown parent {parent!r}",
+                          "SKELETON_UNKNOWN_PARENT")
+    return names.index(parent)
+
+
+def _note_reordered(findings: Findings | None, path: str, order: list[str]) -> None:
+    if findings is None:
+        return
+    shown = ", ".join(order[:12]) + (f", ... ({len(order)} joints)" if len(order) > 12 else "")
+    findings.note("SKELETON_REORDERED", "joints are not listed parents first, so they are "
+                  f"reordered depth first: {shown}; the .weights joint indices and the .anim "
+                  "frame lines follow this order", file=path)
+
+
 def _inverse_bind_matrices(rows, names, where, lines: "Lines", findings) -> np.ndarray:
     line = lambda j: f"line {where[j]}"  # noqa: E731
     translations = np.array([r[:3] for r in rows]).reshape(-1, 3)
     rotations = validate.unit_quaternions(np.array([r[3:7] for r in rows]).reshape(-1, 4),
                                           lines.path, findings, line,
-                                          what="inverse bind pose rotation")
+                                          what="inverse bind pose rotation",
+                                          name=lambda j: f"joint {names[j]!r}")
     scales = None
     if any(len(r) == 10 for r in rows):
         scales = np.array([r[7:10] if len(r) == 10 else [1.0, 1.0, 1.0] for r in rows])
@@ -102,23 +128,37 @@ def write_skeleton(path, skeleton: Skeleton, inverse_bind: np.ndarray) -> None:
            "# PARENT is '-' for a root; quaternions are (x, y, z, w); Y is up.",
            f"joints {skeleton.joint_count}"]
     translations = inverse_bind[:, :3, 3]
-    rotations = quat.from_matrix(inverse_bind[:, :3, :3])
+    linear = inverse_bind[:, :3, :3]
+    scales = np.linalg.norm(linear, axis=1)  # B^-1 = T R S: column j of R S is R_j s_j
+    scaled = not np.allclose(scales, 1.0, rtol=0, atol=1e-12)
+    rotations = quat.from_matrix(linear / scales[:, None, :] if scaled else linear)
     for j, name in enumerate(skeleton.names):
         parent = "-" if skeleton.parents[j] < 0 else skeleton.names[skeleton.parents[j]]
+        scale = f" {format_numbers(scales[j])}" if scaled else ""
         out.append(f"joint {name} {parent} {format_numbers(translations[j])} "
-                   f"{format_numbers(rotations[j])}")
+                   f"{format_numbers(rotations[j])}{scale}")
     atomic_write_text(path, "\n".join(out) + "\n")
 
 
 # ---------------------------------------------------------------- animation
 
 
-def read_animations(path, skeleton: Skeleton, findings: Findings | None = None) -> list[Clip]:
-    """Every clip of a ``.anim`` file; each frame lists every joint by name."""
+def read_animations(path, skeleton: Skeleton, findings: Findings | None = None,
+                    taken: dict[str, str] | None = None) -> list[Clip]:
+    """Every clip of a ``.anim`` file; each frame lists every joint by name. ``taken``:
+    clip name -> where it was defined, for the clips of files read before (a name may
+    be used once in a rig); this file's clips are added to it."""
     lines = Lines.open(path, ANIMATION_VERSION)
+    taken = {} if taken is None else taken
     clips = []
     while not lines.at_end():
-        clips.append(_read_clip(lines, skeleton, findings))
+        clip_line = lines.rows[lines.position][0]
+        clip = _read_clip(lines, skeleton, findings)
+        if clip.name in taken:
+            raise lines.error(clip_line, f"clip {clip.name!r} is defined twice (first at "
+                              f"{taken[clip.name]})", "ANIMATION_DUPLICATE_NAME")
+        taken[clip.name] = f"{Path(path).name} line {clip_line}"
+        clips.append(clip)
     if not clips:
         raise lines.error(None, "no clip in file", "ANIMATION_EMPTY")
     return clips
@@ -164,11 +204,17 @@ def _read_clip(lines: "Lines", skeleton: Skeleton, findings: Findings | None) ->
         line_no, fields = lines.rows[lines.position]
         raise lines.error(line_no, f"clip {name!r} frame {frames - 1}: joint {fields[0]!r} "
                           f"after the skeleton's {J} joints", "ANIMATION_JOINT_COUNT_MISMATCH")
-    rotations = validate.unit_quaternions(values[..., 3:], lines.path, findings,
-                                          lambda k: f"line {line_numbers.flat[k]}",
-                                          what=f"clip {name!r} rotation")
+    line_of_key = lambda k: f"line {line_numbers.flat[k]}"  # noqa: E731
+    validate.finite(values[..., :3].reshape(-1, 3), lines.path, line_of_key, "key translation")
+    rotations = validate.unit_quaternions(
+        values[..., 3:], lines.path, findings, line_of_key,
+        what="key rotation", name=lambda k: f"clip {name!r} frame {k // J} joint "
+        f"{skeleton.names[k % J]!r}")
     interpolation = np.full((J, 3), INTERPOLATION_NAMES[mode], np.uint8)
-    return Clip(name, np.arange(frames) / fps, values[..., :3].copy(), rotations, None, fps,
+    # A .anim holds no scale: each joint keeps the scale of its rest pose (the .skel's).
+    scales = None if skeleton.rest_scales is None else np.repeat(
+        skeleton.rest_scales[None], frames, 0)
+    return Clip(name, np.arange(frames) / fps, values[..., :3].copy(), rotations, scales, fps,
                 interpolation)
 
 
@@ -247,11 +293,13 @@ def load_rig(folder=None, *, mesh=None, skeleton=None, animations=(), weights=No
     findings = Findings()
     with validate.keep_warnings(findings):
         skel, inverse_bind = read_skeleton(skeleton_path, findings)
-        clips = []
+        clips, taken = [], {}
         for anim_path in (list(animations) or files["animations"]):
-            clips += read_animations(anim_path, skel, findings)
+            clips += read_animations(anim_path, skel, findings, taken)
         mesh_path = mesh or files.get("mesh")
         weights_path = weights or files.get("weights")
+        if folder is not None:
+            _note_missing(findings, folder, bool(clips), mesh_path, weights_path)
         rig_mesh = rig_skin = None
         if mesh_path is not None:
             rig_mesh = read_obj(mesh_path)
@@ -268,6 +316,19 @@ def load_rig(folder=None, *, mesh=None, skeleton=None, animations=(), weights=No
         name = Path(folder).name if folder is not None else Path(skeleton_path).stem
         return Rig(skel, clips, rig_mesh, rig_skin, name, str(folder or skeleton_path),
                    findings.items, checked=True)
+
+
+def _note_missing(findings: Findings, folder, has_clips: bool, mesh_path, weights_path) -> None:
+    """Notes for the optional files a rig folder lacks: the rig is valid, drawn as said."""
+    folder = str(folder)
+    if not has_clips:
+        findings.note("RIG_NO_ANIMATION", "no .anim file: the rig has no clips, so renders "
+                      "show its default pose (the skeleton's rest pose)", file=folder)
+    if mesh_path is None:
+        findings.note("RIG_NO_MESH", "no .obj file: the rig is a skeleton alone", file=folder)
+    elif weights_path is None:
+        findings.note("RIG_NO_WEIGHTS", "no .weights file: the mesh has no skin, so it can "
+                      "only be drawn as stored (--mode bind)", file=folder)
 
 
 def save_rig(rig: Rig, folder, name: str | None = None) -> None:

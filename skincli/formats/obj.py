@@ -2,7 +2,10 @@
 
 The vertex order is the file's ``v`` order, which the weights file follows. Normals are
 taken from ``vn`` when each vertex uses one normal throughout; otherwise they are
-computed from the faces.
+computed from the faces. ``vt`` lines are counted (a corner's texture index must name
+one) but texture coordinates are not kept. Every other statement (``mtllib``,
+``usemtl``, ``o``, ``g``, ``s``, ``l``, ...) is ignored: a native mesh is one material,
+drawn double-sided (OBJ has no such flag).
 """
 
 from __future__ import annotations
@@ -15,11 +18,14 @@ from ..model import Mesh, vertex_normals
 from .text import atomic_write_text, read_text
 
 MAX_ELEMENTS = 2**27
+NO_INDEX = -(2**62)  # a corner without a texture or normal index ("v" or "v/vt")
 
 
 def read_obj(path) -> Mesh:
     text = read_text(path)
-    positions, normals, faces, face_normals = [], [], [], []
+    counts = {"v": 0, "vt": 0, "vn": 0}
+    positions, normals, faces = [], [], []
+    corners = {"vt": [], "vn": []}  # per triangle: the corners' vt / vn indices or NO_INDEX
     vertex_lines, face_lines = [], []
     for line_no, raw in enumerate(text.splitlines(), start=1):
         fields = raw.split("#", 1)[0].split()
@@ -27,22 +33,21 @@ def read_obj(path) -> Mesh:
             continue
         kind = fields[0]
         try:
+            if kind in counts:
+                counts[kind] += 1
             if kind in ("v", "vn"):
                 if len(fields) < 4:
                     raise ValueError("fewer than 3 numbers")
-                (positions if kind == "v" else normals).append([float(x) for x in fields[1:4]])
+                # x y z; more numbers (a w, or a vertex colour) are not read
+                (positions if kind == "v" else normals).append([_number(x) for x in fields[1:4]])
                 if kind == "v":
                     vertex_lines.append(line_no)
             elif kind == "f":
-                corners = [c.split("/") for c in fields[1:]]
-                if len(corners) < 3:
-                    raise SkincliError("face with fewer than 3 corners", path, f"line {line_no}",
-                                       "MESH_SYNTAX")
-                v = [_index(c[0], len(positions)) for c in corners]
-                n = [_index(c[2], len(normals)) if len(c) > 2 and c[2] else -1 for c in corners]
+                v, t, n = _face_corners(fields[1:], counts, path, line_no)
                 for i in range(1, len(v) - 1):
                     faces.append((v[0], v[i], v[i + 1]))
-                    face_normals.append((n[0], n[i], n[i + 1]))
+                    corners["vt"].append((t[0], t[i], t[i + 1]))
+                    corners["vn"].append((n[0], n[i], n[i + 1]))
                     face_lines.append(line_no)
         except (ValueError, IndexError):
             raise SkincliError(f"malformed {kind!r} line", path, f"line {line_no}",
@@ -55,23 +60,61 @@ def read_obj(path) -> Mesh:
     vertices = validate.finite(np.array(positions, dtype=np.float64), path,
                                lambda v: f"line {vertex_lines[v]}", "vertex position")
     faces = np.array(faces, dtype=np.int64)
-    if faces.min() < 0 or faces.max() >= len(vertices):
-        bad = int(np.argwhere((faces < 0) | (faces >= len(vertices)))[0, 0])
-        raise SkincliError(f"face uses a vertex that does not exist (the file has "
-                           f"{len(vertices)})", path, f"line {face_lines[bad]}", "MESH_INDEX_OOB")
-    return Mesh(vertices, faces.astype(np.int32), _normals(vertices, faces, normals, face_normals))
+    _check_indices(faces, len(vertices), "vertex", "v", path, face_lines)
+    for kind, indices in corners.items():
+        _check_indices(np.array(indices, np.int64), counts[kind], kind, kind, path, face_lines,
+                       absent=NO_INDEX)
+    return Mesh(vertices, faces.astype(np.int32),
+                _normals(vertices, faces, normals, np.array(corners["vn"], np.int64)))
+
+
+def _check_indices(indices, count: int, what: str, kind: str, path, face_lines, absent=None):
+    """Every (triangle, corner) index within the file's ``count`` ``kind`` lines; an
+    error names the line of the first face that is not (``absent``: the mark of a corner
+    without this index)."""
+    given = indices != absent if absent is not None else np.ones(indices.shape, bool)
+    bad = given & ((indices < 0) | (indices >= count))
+    if bad.any():
+        triangle = int(np.argwhere(bad)[0, 0])
+        raise SkincliError(f"face uses a {what} that does not exist (the file has {count} "
+                           f"{kind} lines)", path, f"line {face_lines[triangle]}", "MESH_INDEX_OOB")
+
+
+def _number(word: str) -> float:
+    if "_" in word:  # float() reads "1_0" as 10: not a number of the OBJ grammar
+        raise ValueError(word)
+    return float(word)
+
+
+def _face_corners(corners: list[str], counts: dict, path, line_no: int):
+    """An ``f`` line's corners ``v``, ``v/vt``, ``v//vn`` or ``v/vt/vn`` -> 0-based
+    (vertex, texture, normal) index lists, NO_INDEX where a corner gives none. A
+    negative index counts back from the lines read so far."""
+    if len(corners) < 3:
+        raise SkincliError("face with fewer than 3 corners", path, f"line {line_no}",
+                           "MESH_SYNTAX")
+    parts = [corner.split("/") for corner in corners]
+    if any(len(p) > 3 or not p[0] for p in parts):
+        raise ValueError("malformed corner")
+
+    def column(slot, kind):
+        return [_index(p[slot], counts[kind]) if len(p) > slot and p[slot] else NO_INDEX
+                for p in parts]
+
+    return column(0, "v"), column(1, "vt"), column(2, "vn")
 
 
 def _index(word: str, count: int) -> int:
     i = int(word)
     if abs(i) > MAX_ELEMENTS:
         raise ValueError("index too large to be real")
+    if i == 0:
+        raise ValueError("OBJ indices start at 1")
     return i - 1 if i > 0 else count + i  # OBJ counts from 1; negative counts back
 
 
 def _normals(vertices, faces, normals, face_normals):
     """Per-vertex normals from vn when they are consistent, else from the geometry."""
-    face_normals = np.array(face_normals, dtype=np.int64)
     if normals and face_normals.min() >= 0:
         per_vertex = np.full(len(vertices), -1, np.int64)
         per_vertex[faces.ravel()] = face_normals.ravel()

@@ -28,12 +28,13 @@ def read_bytes(path) -> bytes:
 
 
 def read_text(path) -> str:
-    """The file as text, or a one-line error for missing, empty or binary files."""
+    """The file as text, or a one-line error for missing, empty or binary files. A UTF-8
+    byte-order mark (which some Windows editors write) is not part of the text."""
     data = read_bytes(path)
     if b"\0" in data[:4096]:
         raise SkincliError("binary data where text was expected", path, code="FILE_NOT_TEXT")
     try:
-        return data.decode("utf-8")
+        return data.decode("utf-8-sig")
     except UnicodeDecodeError as error:
         line = data[: error.start].count(b"\n") + 1
         raise SkincliError("not UTF-8 text", path, f"line {line}", "FILE_NOT_TEXT") from None
@@ -95,13 +96,13 @@ class Lines:
 
     def header_int(self, key: str, maximum: int) -> int:
         word = self.header_word(key)
-        if not word.isdigit():
-            raise self.error(self.line_no, f"{key} must be a whole number, got {word!r}", "FILE_SYNTAX")
-        value = int(word)
-        if value > maximum:
-            raise self.error(self.line_no, f"{key} {value} is too large to be real "
+        if not (word.isascii() and word.isdigit()):
+            raise self.error(self.line_no, f"{key} must be a whole number, got {shown(word)}",
+                             "FILE_SYNTAX")
+        if len(word) > len(str(maximum)) or int(word) > maximum:
+            raise self.error(self.line_no, f"{key} {shown(word, quote=False)} is too large to be real "
                              f"(at most {maximum})", "FILE_SIZE_LIMIT")
-        return value
+        return int(word)
 
     def header_float(self, key: str) -> float:
         word = self.header_word(key)
@@ -121,9 +122,10 @@ class Lines:
         self.position += rows
         self.line_no = chunk[-1][0] if chunk else self.line_no
         if all(len(fields) == columns for _, fields in chunk):
+            words = [w for _, fields in chunk for w in fields]
             try:
-                table = np.array([w for _, fields in chunk for w in fields], dtype=np.float64)
-                if np.all(np.isfinite(table)):
+                table = np.array(words, dtype=np.float64)
+                if np.all(np.isfinite(table)) and not any("_" in w for w in words):
                     self.expect_end()
                     return table.reshape(rows, columns)
             except ValueError:
@@ -138,23 +140,42 @@ class Lines:
 
 def finite_floats(words: list[str], line_no: int, error) -> list[float]:
     """The words of line ``line_no`` as numbers; ``error(line_no, message, code)`` makes
-    the exception raised for a word that is not a number, or for NaN or infinity."""
+    the exception raised for a word that is not a number, or for NaN or infinity.
+
+    A number is decimal: an optional sign, digits with an optional point, an optional
+    exponent (``1``, ``-0.5``, ``.5``, ``2.``, ``1e-3``, ``+2.5E4``). Python's own
+    extras are not numbers here: ``1_0`` (digit grouping) is refused, and ``nan`` /
+    ``inf`` / ``infinity`` are refused as not finite."""
     try:
-        values = [float(w) for w in words]
+        values = [_float(w) for w in words]
     except ValueError:
         bad = next(w for w in words if not _is_float(w))
-        raise error(line_no, f"{bad!r} is not a number", "FILE_SYNTAX") from None
+        raise error(line_no, f"{shown(bad)} is not a number", "FILE_SYNTAX") from None
     if not all(np.isfinite(values)):
         raise error(line_no, "NaN or infinite value", "ACCESSOR_NON_FINITE")
     return values
 
 
+def _float(word: str) -> float:
+    if "_" in word:  # float() reads "1_0" as 10; no other reader of these files would
+        raise ValueError(word)
+    return float(word)
+
+
 def _is_float(word: str) -> bool:
     try:
-        float(word)
+        _float(word)
         return True
     except ValueError:
         return False
+
+
+def shown(word: str, limit: int = 24, quote: bool = True) -> str:
+    """A word of the file as a message quotes it: cut when long (a 300-digit count)."""
+    if len(word) <= limit:
+        return repr(word) if quote else word
+    start = repr(word[:limit - 8]) if quote else word[:limit - 8]
+    return f"{start}... ({len(word)} characters)"
 
 
 def format_numbers(values) -> str:

@@ -8,8 +8,9 @@ The glTF files are built by a writer of their own (no skincli code); the native 
 are small edits of tests/data/arm; the BVH files edit a three-joint file written here.
 A place, where given, is what skincli must report, or its start ("line 23" for
 "line 23 column 4"). Severity "error": skincli must refuse the input (exit status 1, nothing written).
-"warning": it repairs it, says so once, and goes on (--strict refuses). "ok": it reads
-it without a word (a repair that needs none, such as reordering joints).
+"warning": it repairs it, says so once, and goes on (--strict refuses). "note": it reads
+it as it is (valid) and ``inspect --check`` says how (reordered joints), nothing else
+does. "ok": it reads it without a word.
 """
 
 from __future__ import annotations
@@ -75,6 +76,14 @@ class Model:
                                       "componentType": component, "count": len(values),
                                       "type": kind})
         return len(self.doc["accessors"]) - 1
+
+    def view(self, data: bytes) -> int:
+        """A bufferView of ``data`` (for accessors written by hand)."""
+        self.blob += b"\0" * (-len(self.blob) % 4)
+        self.doc["bufferViews"].append({"buffer": 0, "byteOffset": len(self.blob),
+                                        "byteLength": len(data)})
+        self.blob += data
+        return len(self.doc["bufferViews"]) - 1
 
     def poke(self, accessor: int, element: int, values, dtype="<f4") -> None:
         """Overwrite element ``element`` of an accessor's bytes with ``values``."""
@@ -159,6 +168,50 @@ def shorter_weights(m):
 
 def draco(m):
     m.doc["extensionsUsed"] = m.doc["extensionsRequired"] = ["KHR_draco_mesh_compression"]
+
+
+def morph(weights=None, channel=True, node=2):
+    """One morph target on the quad (accessor 7: the top vertices up by 1 in z), with
+    mesh.weights if given, and a weights channel keyed at the clip's times (0 -> 1) on
+    ``node`` (2: the quad)."""
+    def edit(m):
+        target = m.add([[0, 0, 0], [0, 0, 0], [0, 0, 1], [0, 0, 1]], FLOAT, "VEC3")
+        m.doc["meshes"][0]["primitives"][0]["targets"] = [{"POSITION": target}]
+        if weights is not None:
+            m.doc["meshes"][0]["weights"] = weights
+        if channel:
+            output = m.add([0.0, 1.0], FLOAT, "SCALAR")
+            m.doc["animations"][0]["samplers"].append({"input": 5, "output": output})
+            m.doc["animations"][0]["channels"].append(
+                {"sampler": 1, "target": {"node": node, "path": "weights"}})
+    return edit
+
+
+def unequal_targets(m):
+    """A second primitive on the quad's vertices without the first one's target."""
+    morph(channel=False)(m)
+    m.doc["meshes"][0]["primitives"].append({"attributes": {"POSITION": 0}, "indices": 1})
+
+
+HUGE_MORPH_VERTICES, HUGE_MORPH_TARGETS = 8200, 4096  # 4096 x 8200 > 2^25 offsets
+
+
+def huge_morphs(m):
+    """A second, unskinned mesh: 8200 vertices (an all-zero POSITION accessor) and 4096
+    targets that all move every vertex (one sparse accessor, listed 4096 times): a few
+    hundred kB of file asking for 4096 x 8200 offsets."""
+    count = HUGE_MORPH_VERTICES
+    indices = m.view(np.arange(count, dtype="<u2").tobytes())
+    values = m.view(np.tile([0.0, 0.0, 1.0], (count, 1)).astype("<f4").tobytes())
+    m.doc["accessors"].append({"componentType": FLOAT, "count": count, "type": "VEC3"})
+    m.doc["accessors"].append({"componentType": FLOAT, "count": count, "type": "VEC3", "sparse": {
+        "count": count, "indices": {"bufferView": indices, "componentType": USHORT},
+        "values": {"bufferView": values}}})
+    position, offsets = len(m.doc["accessors"]) - 2, len(m.doc["accessors"]) - 1
+    m.doc["meshes"].append({"primitives": [{"attributes": {"POSITION": position},
+                                            "targets": [{"POSITION": offsets}] * HUGE_MORPH_TARGETS}]})
+    m.doc["nodes"].append({"name": "blob", "mesh": 1})
+    m.doc["scenes"][0]["nodes"].append(3)
 
 
 def glb_edit(data: bytes, at: int, value: bytes) -> bytes:
@@ -395,6 +448,26 @@ CASES = [
     ("interpolation_unknown.gltf", gltf(sampler(interpolation="SMOOTH")),
      "ANIMATION_SAMPLER_INVALID_INTERPOLATION", "error", "animation 0 sampler 0",
      "interpolation SMOOTH"),
+    ("times_negative.gltf", gltf(poke(5, 0, [-0.5])), "ACCESSOR_ANIMATION_INPUT_NEGATIVE",
+     "warning", "accessor 5", "key times start at -0.5 s"),
+    # skin joints
+    ("skin_joint_twice.gltf", gltf(lambda m: m.doc["skins"][0].update(joints=[0, 0])),
+     "DUPLICATE_ELEMENTS", "error", "skin 0", "a skin lists node 0 twice"),
+    ("joint_index_oob_unweighted.gltf", gltf(poke(2, 0, [0, 9, 0, 0], "<u2")),
+     "ACCESSOR_JOINTS_INDEX_OOB", "warning", "mesh 0 primitive 0",
+     "a slot of weight 0 names joint 9 of 2"),
+    # morph targets
+    ("morph_animated.gltf", gltf(morph(weights=[0.25])), None, "ok", None,
+     "a morph target with default weights and a weights channel"),
+    ("morph_weights_count.gltf", gltf(morph(weights=[0.5, 0.5])), "MESH_INVALID_WEIGHTS_COUNT",
+     "error", "mesh 0", "2 default weights for 1 target"),
+    ("morph_targets_unequal.gltf", gltf(unequal_targets), "MESH_PRIMITIVES_UNEQUAL_TARGETS_COUNT",
+     "error", "mesh 0", "primitives with 1 and 0 targets"),
+    ("morph_channel_no_targets.gltf", gltf(morph(node=0)),
+     "ANIMATION_CHANNEL_TARGET_NODE_WEIGHTS_NO_MORPHS", "warning", "animation 0 channel 1",
+     "a weights channel on a joint without targets"),
+    ("morph_targets_huge.glb", glb(huge_morphs), "FILE_SIZE_LIMIT", "error", "mesh 1",
+     "4096 targets moving 8200 vertices"),
     # native skeleton
     ("skel_truncated.skel", replace(SKEL, WRIST + "\n", ""), "FILE_TRUNCATED", "error", "line 6",
      "3 joints declared, 2 given"),
@@ -417,8 +490,15 @@ CASES = [
     ("skel_cycle.skel", replace(SKEL, SHOULDER, SHOULDER.replace(" - ", " wrist ")),
      "SKELETON_CYCLE", "error", None, "shoulder's parent is the wrist"),
     ("skel_child_first.skel", replace(SKEL, f"{SHOULDER}\n{ELBOW}\n{WRIST}",
-                                      f"{WRIST}\n{ELBOW}\n{SHOULDER}"), None, "ok", None,
-     "children listed before parents: reordered"),
+                                      f"{WRIST}\n{ELBOW}\n{SHOULDER}"), "SKELETON_REORDERED",
+     "note", None, "children listed before parents: reordered, with a note"),
+    ("skel_bom.skel", "\ufeff" + SKEL, None, "ok", None, "a UTF-8 byte-order mark before the header"),
+    ("skel_joint_dash.skel", replace(SKEL, WRIST, WRIST.replace("joint wrist", "joint -")),
+     "SKELETON_RESERVED_NAME", "error", "line 7", "a joint named '-', the root marker"),
+    ("skel_joints_digits.skel", replace(SKEL, "joints 3", "joints " + "9" * 300),
+     "FILE_SIZE_LIMIT", "error", "line 4", "a joints count of 300 digits"),
+    ("skel_joints_zero.skel", replace(SKEL, f"joints 3\n{SHOULDER}\n{ELBOW}\n{WRIST}", "joints 0"),
+     "SKELETON_EMPTY", "error", "line 4", "joints 0"),
     ("skel_unknown_parent.skel", replace(SKEL, ELBOW, ELBOW.replace("shoulder", "shoulderr")),
      "SKELETON_UNKNOWN_PARENT", "error", "line 6", "parent name misspelt"),
     ("skel_duplicate.skel", replace(SKEL, WRIST, WRIST.replace("wrist", "elbow", 1)),
@@ -456,6 +536,10 @@ CASES = [
      "ACCESSOR_NON_FINITE", "error", "line 8", "NaN translation"),
     ("anim_too_few_values.anim", anim("elbow 1.0 0 0 0 0 0 1.0", "elbow 1.0 0 0 0 0 1.0"),
      "ANIMATION_SYNTAX", "error", "line 8", "6 numbers instead of 7"),
+    ("anim_clip_twice.anim", ANIM + ANIM.split("\n", 1)[1], "ANIMATION_DUPLICATE_NAME", "error",
+     "line 14", "two clips named 'raise'"),
+    ("anim_number_grouped.anim", anim("elbow 1.0 0", "elbow 1_0 0"), "FILE_SYNTAX", "error",
+     "line 8", "1_0 (Python's digit grouping) is not a number"),
     # native weights
     ("weights_joint_oob.weights", replace(WEIGHTS, FIRST_WEIGHTS, "influences 3\n0 1 7 0 2 0\n"),
      "ACCESSOR_JOINTS_INDEX_OOB", "error", "line 6, vertex 0", "joint index 7 of 3"),
@@ -467,6 +551,9 @@ CASES = [
      "ACCESSOR_WEIGHTS_NON_NORMALIZED", "warning", "line 6, vertex 0", "weights summing to 0.7"),
     ("weights_nan.weights", replace(WEIGHTS, FIRST_WEIGHTS, "influences 3\n0 nan 1 0 2 0\n"),
      "ACCESSOR_NON_FINITE", "error", "line 6", "NaN weight"),
+    ("weights_joint_fraction.weights", replace(WEIGHTS, FIRST_WEIGHTS,
+                                               "influences 3\n0 1 1.5 0 2 0\n"),
+     "FILE_SYNTAX", "error", "line 6, vertex 0", "joint index 1.5"),
     ("weights_too_few_values.weights", replace(WEIGHTS, FIRST_WEIGHTS, "influences 3\n0 1 1 0 2\n"),
      "FILE_SYNTAX", "error", "line 6", "5 numbers instead of 6"),
     ("weights_vertex_count.weights", weights_rows(51).replace("vertices 52", "vertices 51"),
@@ -485,6 +572,12 @@ CASES = [
      "line 3", "vertex with 2 numbers"),
     ("mesh_no_faces.obj", "# nothing but a comment\nv 0 0 0\n", "MESH_EMPTY", "error", None,
      "no faces"),
+    ("mesh_vt_oob.obj", replace(OBJ, "\nf 1//1 ", "\nf 1/9/1 "), "MESH_INDEX_OOB", "error",
+     f"line {OBJ.splitlines().index(next(x for x in OBJ.splitlines() if x[:2] == 'f ')) + 1}",
+     "a corner names vt 9 of none"),
+    ("mesh_vn_oob.obj", replace(OBJ, "\nf 1//1 ", "\nf 1//99 "), "MESH_INDEX_OOB", "error",
+     f"line {OBJ.splitlines().index(next(x for x in OBJ.splitlines() if x[:2] == 'f ')) + 1}",
+     "a corner names vn 99 of 52"),
     # BVH
     ("bvh_no_hierarchy.bvh", bvh("HIERARCHY", "HIERARCH"), "BVH_MISSING_HIERARCHY", "error",
      "line 1", "no HIERARCHY"),
