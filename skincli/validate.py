@@ -69,24 +69,28 @@ def finite(values, file, place: Place = None, what: str = "value") -> np.ndarray
 
 def unit_quaternions(q, file, findings: Findings | None, place: Place = None,
                      code: str = "QUATERNION_NON_UNIT", what: str = "rotation",
-                     tolerance: float = QUATERNION_TOLERANCE) -> np.ndarray:
+                     tolerance: float = QUATERNION_TOLERANCE,
+                     name: Callable[[int], str] | None = None) -> np.ndarray:
     """Quaternions (..., 4) normalized. A zero (or non-finite) one is an error naming the
     first of them (``place`` gets its flat index over the leading axes); norms off 1 by
-    more than ``tolerance`` are one warning."""
+    more than ``tolerance`` are one warning. ``name(k)`` says which quaternion the flat
+    index k is in the file's words ("clip 'walk' frame 3, joint 'knee'"); by default
+    ``what`` and k."""
     q = np.asarray(q, dtype=np.float64)
     flat = finite(q.reshape(-1, 4), file, place, what)
+    if name is None:
+        name = (lambda k: f"{what} {k}") if len(flat) > 1 else (lambda k: what)  # noqa: E731
     norms = np.linalg.norm(flat, axis=1)
     zero = norms < 1e-12
     if zero.any():
         k = int(np.flatnonzero(zero)[0])
-        key = f" {k}" if len(flat) > 1 else ""
-        raise SkincliError(f"{what}{key} is a zero quaternion, not a rotation", file,
+        raise SkincliError(f"{name(k)}: a zero quaternion, not a rotation", file,
                            _at(place, k), "QUATERNION_ZERO")
     off = np.abs(norms - 1.0) > tolerance
     if off.any() and findings is not None:
         k = int(np.flatnonzero(off)[0])
         findings.warn(code, f"{int(off.sum())} {what} quaternion(s) not of unit length (first: "
-                      f"{k}, length {norms[k]:.6g}); normalized", _at(place, k), file=file)
+                      f"{name(k)}, length {norms[k]:.6g}); normalized", _at(place, k), file=file)
     return quat.renormalize(flat).reshape(q.shape)  # unit ones keep their exact bits
 
 
@@ -110,18 +114,22 @@ def skin_weights(indices, weights, bone_count: int, file, findings: Findings | N
                  unused_may_be_out_of_range: bool = False):
     """-> (indices (V, K) int32, weights (V, K) float64 rows summing to 1).
 
-    Errors: a non-finite weight, an index outside 0..bone_count-1 (glTF lets a slot of
-    weight 0 name any joint: ``unused_may_be_out_of_range``, such slots become 0), a
-    negative weight, a vertex whose weights are all zero. A row whose sum is off 1 by
+    Errors: a non-finite weight, an index that is not a whole number or lies outside
+    0..bone_count-1 (with ``unused_may_be_out_of_range``, glTF's, a slot of weight 0
+    that does so is only a warning: invalid, harmless; such slots become 0), a negative
+    weight, a vertex whose weights are all zero. A row whose sum is off 1 by
     more than ``tolerance`` is renormalized with one warning (every row is renormalized,
     as Blender does). ``place(v)`` names vertex v."""
     weights = finite(np.asarray(weights, dtype=np.float64), file, place, "weight")
     # A place that names the vertex itself needs no "vertex v" in the sentence.
     vertex = (lambda v: "") if callable(place) else (lambda v: f"vertex {v} ")  # noqa: E731
     indices = np.asarray(indices)
+    if np.issubdtype(indices.dtype, np.floating) and np.any(indices != np.round(indices)):
+        v = _first(indices != np.round(indices))
+        k = int(np.flatnonzero(indices[v] != np.round(indices[v]))[0])
+        raise SkincliError(f"{vertex(v)}joint index {indices[v, k]:g} is not a whole number",
+                           file, _at(place, v), "FILE_SYNTAX")
     outside = (indices < 0) | (indices >= bone_count)
-    if np.issubdtype(indices.dtype, np.floating):
-        outside |= indices != np.round(indices)
     counted = outside & (weights != 0) if unused_may_be_out_of_range else outside
     if counted.any():
         v = _first(counted)
@@ -129,6 +137,12 @@ def skin_weights(indices, weights, bone_count: int, file, findings: Findings | N
         raise SkincliError(f"{vertex(v)}uses joint {indices[v, k]:g}, outside the skin's "
                            f"{bone_count} joints (0..{bone_count - 1})", file, _at(place, v),
                            "ACCESSOR_JOINTS_INDEX_OOB")
+    if outside.any() and findings is not None:
+        v = _first(outside)
+        findings.warn("ACCESSOR_JOINTS_INDEX_OOB", f"{int(outside.any(axis=1).sum())} vertices "
+                      f"name joints outside the skin's {bone_count} with weight 0 (first: "
+                      f"{vertex(v)}joint {indices[v][outside[v]][0]:g}); invalid glTF, "
+                      "harmless: ignored", _at(place, v), file=file)
     indices = np.where(outside, 0, indices).astype(np.int32)
     if np.any(weights < 0):
         v = _first(weights < 0)
@@ -211,6 +225,8 @@ def check_rig(rig, findings: Findings | None = None):
         _check_clip(clip, skeleton, file, findings)
     if rig.mesh is not None:
         _check_mesh(rig.mesh, file)
+        if rig.mesh.morphs is not None:
+            _check_morphs(rig.mesh.morphs, rig.mesh.vertex_count, rig.animations, file)
     if rig.skin is not None:
         _check_skin(rig, file, findings)
     known = set(rig.findings)
@@ -313,6 +329,32 @@ def _check_mesh(mesh, file) -> None:
         t = _first(bad)
         raise SkincliError(f"triangle {t} uses a vertex outside the mesh's {V}", file,
                            f"triangle {t}", "ACCESSOR_INDEX_OOB")
+
+
+def _check_morphs(morphs, vertex_count: int, clips, file) -> None:
+    """Morph targets over distinct mesh vertices, offsets and weights finite and shaped
+    for the M targets, every clip's weights (F, M) with a mode per target."""
+    M, N = morphs.count, len(morphs.vertices)
+    vertices = morphs.vertices
+    if vertices.ndim != 1 or np.any((vertices < 0) | (vertices >= vertex_count)) or (
+            len(np.unique(vertices)) != N):
+        raise SkincliError(f"morph targets name vertices outside the mesh's {vertex_count}, or "
+                           "one twice", file, code="MESH_MORPH_VERTICES")
+    shapes = {"morph position offsets": (morphs.positions, (M, N, 3)),
+              "morph normal offsets": (morphs.normals, (M, N, 3)),
+              "morph default weights": (morphs.defaults, (M,))}
+    for clip in clips:
+        if clip.morph_weights is not None:
+            shapes[f"animation {clip.name!r} morph weights"] = (clip.morph_weights,
+                                                                (clip.frame_count, M))
+            shapes[f"animation {clip.name!r} morph modes"] = (clip.morph_interpolation, (M,))
+    for what, (array, shape) in shapes.items():
+        if array is None:
+            continue
+        if np.shape(array) != shape:
+            raise SkincliError(f"{what} have shape {np.shape(array)}, expected {shape} for {M} "
+                               f"targets", file, code="MESH_MORPH_SHAPE")
+        finite(np.asarray(array, float), file, None, what)
 
 
 def _check_skin(rig, file, findings: Findings) -> None:
