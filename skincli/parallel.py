@@ -70,13 +70,17 @@ def choose_jobs(requested, parts: int, estimated_seconds: float, cores: int | No
     return max(1, min(available_cores() if cores is None else cores, parts))
 
 
-def frame_parts(count: int, step: int, jobs: int) -> list[slice]:
+def frame_parts(count: int, step: int, jobs: int = 1, frames: int | None = None) -> list[slice]:
     """Consecutive slices covering ``count`` frames, each a multiple of ``step`` frames
-    long (the last may be shorter), about four per process so the processes finish
-    together."""
+    long (the last may be shorter): about four per process of ``jobs`` so the processes
+    finish together, or, given ``frames``, that many frames rounded up to a multiple of
+    ``step`` (batch's ``--chunk``)."""
     step = max(1, int(step))
-    batches = -(-count // step)
-    per_part = max(1, -(-batches // max(4 * jobs, 1)))
+    if frames is None:
+        batches = -(-count // step)
+        per_part = max(1, -(-batches // max(4 * jobs, 1)))
+    else:
+        per_part = max(1, -(-max(1, int(frames)) // step))
     size = per_part * step
     return [slice(start, min(start + size, count)) for start in range(0, count, size)]
 
@@ -193,7 +197,9 @@ class WorkerError(RuntimeError):
 @dataclass
 class Outcome:
     """What became of a task: status "done" (value: its result), "error" (value: a
-    TaskError) or "lost" (the worker died running it; value: its exit description)."""
+    TaskError), "lost" (the worker died running it; value: its exit description) or
+    "timeout" (no result within the task's timeout: the worker was killed and replaced;
+    value: what happened)."""
 
     tag: Any
     status: str
@@ -204,7 +210,10 @@ class Outcome:
 class _Worker:
     process: Any
     connection: Any
+    slot: int = 0  # its place in the pool: a replacement takes the same environment
     task: Any = None  # tag of the task it runs, None when idle
+    deadline: float | None = None  # time.monotonic() by which its task must be done
+    timeout: float | None = None
 
 
 def _stopped(signum, frame):
@@ -281,32 +290,40 @@ class WorkerPool:
     ``setup(*setup_args)`` runs once in each worker and its result is passed as the
     first argument of every task function there: ``function(state, *args)``. Functions
     and arguments must be picklable (module-level functions). A worker that dies is
-    replaced, and its task reported "lost"."""
+    replaced, and its task reported "lost"; one whose task outlives its ``timeout`` is
+    killed (SIGKILL: a stopped or hung process cannot be asked) and replaced, and its
+    task reported "timeout". ``slot_environment(i)`` adds settings of worker ``i``'s own
+    (a GPU each); a replacement gets those of the worker it replaces."""
 
     def __init__(self, count: int, setup: Callable | None = None, setup_args: tuple = (),
-                 environment: dict | None = None):
+                 environment: dict | None = None,
+                 slot_environment: Callable[[int], dict] | None = None):
         self._context = _context()
         self._setup, self._setup_args = setup, setup_args
         self._environment = {**os.environ, **(environment or {})}
+        self._slot_environment = slot_environment
         self._workers: list[_Worker] = []
         self.replaced = 0
         try:
-            for _ in range(count):
-                self._workers.append(self._start())
+            for slot in range(count):
+                self._workers.append(self._start(slot))
             for worker in self._workers:  # all start importing before the first is sent this
                 self._send_setup(worker)
         except BaseException:
             self.terminate()
             raise
 
-    def _start(self) -> _Worker:
+    def _start(self, slot: int) -> _Worker:
+        environment = self._environment
+        if self._slot_environment is not None:
+            environment = {**environment, **self._slot_environment(slot)}
         parent_end, child_end = self._context.Pipe()
-        process = self._context.Process(target=_serve, args=(child_end, self._environment),
+        process = self._context.Process(target=_serve, args=(child_end, environment),
                                          daemon=True, name="skincli-worker")
         with interrupts_deferred():
             process.start()
         child_end.close()
-        return _Worker(process, parent_end)
+        return _Worker(process, parent_end, slot)
 
     def _send_setup(self, worker: _Worker) -> None:
         """The setup goes through the worker's own pipe, not the start-up data: a worker
@@ -326,31 +343,45 @@ class WorkerPool:
     def busy(self) -> int:
         return len(self._workers) - self.idle()
 
-    def submit(self, tag, function: Callable, *args) -> None:
-        """Give the task to an idle worker (there must be one: see ``idle``)."""
+    def submit(self, tag, function: Callable, *args, timeout: float | None = None) -> int:
+        """Give the task to an idle worker (there must be one: see ``idle``); -> that
+        worker's process id. ``timeout``: seconds it may take (None: no limit)."""
+        import time
+
         worker = next(w for w in self._workers if w.task is None)
-        worker.task = tag
+        worker.task, worker.timeout = tag, timeout
+        worker.deadline = None if timeout is None else time.monotonic() + timeout
         try:
             worker.connection.send((tag, function, args))
         except (BrokenPipeError, OSError):
             pass  # the worker died; ``wait`` reports its task lost
+        return worker.process.pid
 
     def wait(self, timeout: float | None = None) -> list[Outcome]:
-        """Outcomes of tasks that finished (or were lost) within ``timeout`` seconds."""
+        """Outcomes of tasks that finished, were lost or timed out within ``timeout``
+        seconds."""
+        import time
         from multiprocessing.connection import wait
 
         busy = [w for w in self._workers if w.task is not None]
         if not busy:
             return []
+        deadlines = [w.deadline for w in busy if w.deadline is not None]
+        if deadlines:
+            until = max(0.0, min(deadlines) - time.monotonic())
+            timeout = until if timeout is None else min(timeout, until)
         waitables = {}
         for worker in busy:
             waitables[worker.connection] = worker
             waitables[worker.process.sentinel] = worker
         ready = {id(waitables[r]) for r in wait(list(waitables), timeout)}
         outcomes = []
+        now = time.monotonic()
         for worker in busy:
             if id(worker) in ready:
                 outcomes.append(self._collect(worker))
+            elif worker.deadline is not None and now >= worker.deadline:
+                outcomes.append(self._time_out(worker))
         return outcomes
 
     def _collect(self, worker: _Worker) -> Outcome:
@@ -358,20 +389,31 @@ class WorkerPool:
         try:
             if worker.connection.poll():
                 _, status, value = worker.connection.recv()
-                worker.task = None
+                worker.task = worker.deadline = None
                 return Outcome(tag, status, value)
         except (EOFError, OSError):
             pass
         # Nothing to read: the process ended mid-task.
         worker.process.join(5)
         code = worker.process.exitcode
-        worker.connection.close()
-        index = self._workers.index(worker)
-        self._workers[index] = self._start()
-        self._send_setup(self._workers[index])
-        self.replaced += 1
+        self._replace(worker)
         how = f"killed by signal {-code}" if code is not None and code < 0 else f"exit status {code}"
         return Outcome(tag, "lost", f"a worker process died ({how})")
+
+    def _time_out(self, worker: _Worker) -> Outcome:
+        tag, seconds = worker.task, worker.timeout
+        worker.process.kill()
+        worker.process.join(5)
+        self._replace(worker)
+        return Outcome(tag, "timeout", f"no result within its timeout of {seconds:g} s; "
+                       "its worker process was killed and replaced")
+
+    def _replace(self, worker: _Worker) -> None:
+        worker.connection.close()
+        index = self._workers.index(worker)
+        self._workers[index] = self._start(worker.slot)
+        self._send_setup(self._workers[index])
+        self.replaced += 1
 
     def close(self) -> None:
         """Stop the workers once their current tasks are done (or a few seconds pass)."""
@@ -385,7 +427,7 @@ class WorkerPool:
         self.terminate()
 
     def terminate(self) -> None:
-        """Stop every worker now."""
+        """Stop every worker now (a stopped one too: it is killed)."""
         for worker in self._workers:
             if worker.process.is_alive():
                 worker.process.terminate()

@@ -51,7 +51,7 @@ class Progress:
         filled = int(width * self.done / max(self.total, 1))
         bar = "#" * filled + "-" * (width - filled)
         text = (f"[{bar}] {self.done}/{self.total} {self.label}  {rate:.1f}/s  "
-                f"{_clock(elapsed)} elapsed, {_clock(left)} left")
+                f"{clock(elapsed)} elapsed, {clock(left)} left")
         end = "\r" if self.interactive and self.done < self.total else "\n"
         self.stream.write(("\r" if self.interactive else "") + text + end)
         self.stream.flush()
@@ -61,11 +61,13 @@ class Progress:
             self.stream.write("\n")
 
 
-def _clock(seconds: float) -> str:
-    if seconds == float("inf"):
+def clock(seconds: float) -> str:
+    """m:ss, or h:mm:ss from an hour on; "--:--" for a time not known."""
+    if seconds == float("inf") or seconds != seconds:
         return "--:--"
     minutes, secs = divmod(int(round(seconds)), 60)
-    return f"{minutes}:{secs:02d}"
+    hours, minutes = divmod(minutes, 60)
+    return f"{hours}:{minutes:02d}:{secs:02d}" if hours else f"{minutes}:{secs:02d}"
 
 
 def note(message: str, quiet: bool = False) -> None:

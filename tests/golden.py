@@ -105,8 +105,11 @@ def run_batch(folder: Path) -> list[Path]:
     jobs.write_text(BATCH_JOBS)
     status = main(["-q", "batch", str(jobs), "-o", str(folder / "out"), "--workers", "2"])
     assert status == 0, f"batch: exit status {status}"
-    skip = {"manifest.json", "report.json", ".skincli-batch.lock"}
-    return sorted(p for p in (folder / "out").rglob("*") if p.is_file() and p.name not in skip)
+    # The batch's own files, not the jobs' outputs: its records, and (since issue 19) the
+    # gallery with its posters.
+    skip = {"manifest.json", "report.json", ".skincli-batch.lock", "index.html"}
+    return sorted(p for p in (folder / "out").rglob("*")
+                  if p.is_file() and p.name not in skip and ".skincli-posters" not in p.parts)
 
 
 def digests(path: Path) -> dict:

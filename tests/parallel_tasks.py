@@ -43,3 +43,8 @@ def slow_echo(state, item):
 def setup_exits():
     """A worker that dies while setting up, every time."""
     os._exit(4)
+
+
+def environment(state, name):
+    """A variable of the worker's environment, and the worker's pid."""
+    return os.environ.get(name), os.getpid()

@@ -2,11 +2,11 @@
 BVH walk) on the local process pool and on a Dask LocalCluster of two workers gives the
 same PNG bytes and the same video frames as running each job with `skincli render`; a
 worker killed mid-part costs only that part; a rerun renders nothing; bad rows fail
-alone. Tiny pictures (64x48) and few frames: the machine has two cores."""
+alone. Tiny pictures (64x48) and few frames: the machine has two cores. The faults of
+issue 19 are in test_batch_faults.py, scale in test_batch_scale.py."""
 
 from __future__ import annotations
 
-import csv
 import json
 import os
 from pathlib import Path
@@ -16,101 +16,30 @@ import pytest
 
 from skincli import batch as batch_module
 from skincli.cli import main
-from tests.conftest import ARM, ROOT, SHARED
+from tests.batch_helpers import (ARM_JOBS, PARTS, SHARED_JOBS, SIZE, TWIST, TWIST_JOBS, WALK,
+                                 assert_nothing_stray, assert_same_outputs, batch_command,
+                                 fault_environment, markers, render_by_hand, report, run_batch,
+                                 run_subprocess, video_frames, write_csv, write_jsonl)
+from tests.conftest import ARM, SHARED
 from tests.helpers import processes_with_env
-
-TWIST = ROOT / "assets" / "twist"
-FOX = SHARED / "fixtures" / "gltf" / "Fox.glb"
-WALK = SHARED / "fixtures" / "bvh" / "cmu_12_01_walk.bvh"
-SIZE = "64x48"
-
-# name -> (rig, the job's own columns); outputs ending in / are PNG folders.
-ARM_JOBS = {
-    "arm-bend": (ARM, {"animation": "bend", "fps": "40", "output": "arm-bend/"}),  # 41 frames: 2 parts
-    "arm-wave": (ARM, {"animation": "wave", "output": "arm-wave.mp4", "skeleton": "true"}),
-}
-TWIST_JOBS = {
-    "twist-twist": (TWIST, {"animation": "twist", "frames": "0:12", "output": "twist.gif"}),
-    "twist-bend": (TWIST, {"animation": "bend", "frames": "0:6", "fps": "48", "output": "twist-bend/",
-                           "skinning": "dqs", "camera": "side"}),
-}
-SHARED_JOBS = {
-    "fox-survey": (FOX, {"animation": "Survey", "frames": "0:6", "output": "fox-survey/"}),
-    "fox-walk": (FOX, {"animation": "Walk", "frames": "0:8", "output": "fox-walk.mp4",
-                       "floor": "grid"}),
-    "bvh-start": (WALK, {"frames": "0:40", "output": "bvh-start/"}),  # 41 frames: 2 parts
-    "bvh-later": (WALK, {"frames": "200:212", "output": "bvh-later.mp4", "camera": "front"}),
-}
 
 
 def needs_dask():
     pytest.importorskip("distributed", reason="Dask distributed (skincli[dask]) is not installed")
 
 
-def write_csv(path: Path, jobs: dict) -> Path:
-    columns = ["name", "rig"] + sorted({k for _, cols in jobs.values() for k in cols})
-    with open(path, "w", newline="") as stream:
-        writer = csv.DictWriter(stream, columns)
-        writer.writeheader()
-        for name, (rig, cols) in jobs.items():
-            writer.writerow({"name": name, "rig": str(rig), **cols})
-    return path
+def parsed_jobs(job_list: Path, outdir: Path, defaults: dict | None = None):
+    """The jobs of a list as a batch into ``outdir`` sees them once checked: names,
+    requests, input hashes, keys."""
+    from skincli.batch.checks import check_jobs
+    from skincli.batch.joblist import identify
+    from skincli.commands.rows import parse_row
 
-
-def write_jsonl(path: Path, jobs: dict) -> Path:
-    lines = [json.dumps({"name": name, "rig": str(rig), **cols}) for name, (rig, cols) in jobs.items()]
-    path.write_text("\n".join(lines) + "\n")
-    return path
-
-
-def render_by_hand(jobs: dict, folder: Path) -> None:
-    """Each job with `skincli render`, its columns written out as options by hand."""
-    for name, (rig, cols) in jobs.items():
-        arguments = ["-q", "render", str(rig), "--size", SIZE]
-        for key, value in cols.items():
-            if key == "output":
-                continue
-            arguments += [f"--{key}"] if value == "true" else [f"--{key}", value]
-        output = cols["output"]
-        target = str(folder / output) + ("/" if output.endswith("/") else "")
-        assert main(arguments + ["-o", target]) == 0, name
-
-
-def run_batch(job_list: Path, outdir: Path, *options) -> int:
-    return main(["batch", str(job_list), "-o", str(outdir), "-D", f"size={SIZE}", "--quiet",
-                 *map(str, options)])
-
-
-def report(outdir: Path) -> dict:
-    return json.loads((outdir / "report.json").read_text())
-
-
-def video_frames(path: Path) -> np.ndarray:
-    import imageio.v3 as iio
-
-    return np.stack(list(iio.imiter(path)))
-
-
-def assert_same_outputs(jobs: dict, batch_dir: Path, reference: Path) -> None:
-    for name, (_, cols) in jobs.items():
-        output = cols["output"]
-        ours, theirs = batch_dir / output, reference / output
-        if output.endswith("/"):
-            files = sorted(p.name for p in theirs.iterdir())
-            assert sorted(p.name for p in ours.iterdir()) == files, name
-            for file in files:
-                assert (ours / file).read_bytes() == (theirs / file).read_bytes(), f"{name}/{file}"
-        elif output.endswith(".mp4"):
-            mine, expected = video_frames(ours), video_frames(theirs)
-            assert len(mine) == len(expected), name
-            np.testing.assert_array_equal(mine, expected, err_msg=name)
-        else:
-            assert ours.read_bytes() == theirs.read_bytes(), name
-
-
-def assert_nothing_partial(outdir: Path) -> None:
-    leftovers = [p for p in outdir.rglob("*") if "partial" in p.name or batch_module.PARTS in p.parts]
-    assert leftovers == []
+    jobs = batch_module.read_jobs(job_list, defaults)
+    base = job_list.resolve().parent
+    identify(jobs, base, outdir)
+    check_jobs(jobs, parse_row, batch_module.Hasher({}), False, base, outdir)
+    return jobs
 
 
 @pytest.fixture(scope="module")
@@ -142,13 +71,14 @@ def test_batch_matches_rendering_each_job_by_hand(tmp_path, references, engine, 
     summary = report(outdir)["summary"]
     assert summary["done"] == len(jobs) and summary["failed"] == 0
     assert_same_outputs(jobs, outdir, references)
-    assert_nothing_partial(outdir)
+    assert_nothing_stray(outdir)
     manifest = json.loads((outdir / "manifest.json").read_text())["jobs"]
     for name, (_, cols) in jobs.items():
         entry = manifest[name]
         assert entry["state"] == "done"
-        for output, sha in entry["outputs"].items():
+        for output, (sha, size, _) in entry["outputs"].items():
             assert batch_module.file_sha256(outdir / output) == sha
+            assert os.path.getsize(outdir / output) == size
             assert output.startswith(cols["output"].rstrip("/"))
 
 
@@ -180,36 +110,43 @@ def test_other_outputs_commands_and_options_match_by_hand_too(tmp_path, referenc
 
 @pytest.mark.slow
 @pytest.mark.parametrize("engine", ["local", "dask"])
-def test_a_worker_killed_mid_part_costs_only_that_part(tmp_path, references, engine, monkeypatch):
+def test_a_worker_killed_mid_part_costs_only_that_part(tmp_path, references, engine):
     """The first part rendered ends its worker process abruptly, once (a marker file
-    says it happened); the part runs again elsewhere and every output is right."""
+    says it happened; the fault comes from tests/faults, not from skincli); the part runs
+    again elsewhere and every output is right."""
     if engine == "dask":
         needs_dask()
     marker = tmp_path / "killed"
-    monkeypatch.setenv(batch_module.EXIT_VARIABLE, str(marker))
     jobs = {**ARM_JOBS, **TWIST_JOBS}
     job_list = write_csv(tmp_path / "jobs.csv", jobs)
     outdir = tmp_path / "out"
-    assert run_batch(job_list, outdir, "--engine", engine, "--workers", 2) == 0
-    assert marker.exists()
+    done = run_subprocess(batch_command(job_list, outdir, "--engine", engine, "--workers", 2, "--quiet"),
+                          fault_environment(f"write_part:exit:{marker}:1"))
+    assert done.returncode == 0, done.stderr
+    assert len(markers(marker)) == 1
     result = report(outdir)
     assert result["summary"]["done"] == len(jobs)
     assert sum(job["retried"] for job in result["jobs"]) == 1
+    (lost,) = [a for job in result["jobs"] for a in job["attempts"] if a["status"] != "done"]
+    assert lost["status"] == "lost" and lost["task"].startswith("part") and lost["host"]
     assert_same_outputs(jobs, outdir, references)
-    assert_nothing_partial(outdir)
+    assert_nothing_stray(outdir)
 
 
-def test_a_part_that_keeps_killing_its_worker_fails_its_job_after_the_retries(tmp_path, monkeypatch):
-    monkeypatch.setenv(batch_module.EXIT_VARIABLE, f"{tmp_path / 'killed'}:10")
-    job_list = write_csv(tmp_path / "jobs.csv", {"arm-wave": ARM_JOBS["arm-wave"]})
+def test_a_part_that_keeps_killing_its_worker_fails_its_job_after_the_retries(tmp_path):
+    marker = tmp_path / "killed"
+    job_list = write_csv(tmp_path / "jobs.csv", {"arm-bend": ARM_JOBS["arm-bend"]})
     outdir = tmp_path / "out"
-    assert run_batch(job_list, outdir, "--workers", 1, "--retries", 1) == 1
+    done = run_subprocess(batch_command(job_list, outdir, "--workers", 1, "--retries", 1, "--quiet"),
+                          fault_environment(f"write_part:exit:{marker}:10"))
+    assert done.returncode == 1
     (job,) = report(outdir)["jobs"]
     assert job["state"] == "failed" and job["retried"] == 2
     assert "worker process died" in job["error"] and "tried 2 times" in job["error"]
-    assert len(list(tmp_path.glob("killed*"))) == 2
-    assert not (outdir / "arm-wave.mp4").exists()
-    assert_nothing_partial(outdir)
+    assert job["error"].startswith("line 2: ")
+    assert len(markers(marker)) == 2  # one retry budget: 1 + 1 attempts, no more
+    assert not (outdir / "arm-bend").exists()
+    assert_nothing_stray(outdir)
 
 
 @pytest.mark.slow
@@ -218,7 +155,9 @@ def test_rerunning_a_finished_batch_renders_nothing_and_redoes_what_changed(tmp_
     job_list = write_csv(tmp_path / "jobs.csv", jobs)
     outdir = tmp_path / "out"
     assert run_batch(job_list, outdir, "--workers", 2) == 0
-    written = {p: p.stat().st_mtime_ns for p in outdir.rglob("*") if p.is_file() and p.suffix != ".json"}
+    # Every output and poster (the report, manifest and gallery are rewritten by each run).
+    written = {p: p.stat().st_mtime_ns for p in outdir.rglob("*")
+               if p.is_file() and p.suffix != ".json" and p.name != "index.html"}
 
     assert run_batch(job_list, outdir, "--workers", 2) == 0
     again = report(outdir)
@@ -256,7 +195,7 @@ def test_ctrl_c_stops_the_workers_and_a_rerun_finishes_from_the_parts(tmp_path, 
     process = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                text=True, start_new_session=True)
     deadline = time.monotonic() + 60
-    while not list(outdir.glob(f"{batch_module.PARTS}/*/*.npy")) and time.monotonic() < deadline:
+    while not list(outdir.glob(f"{PARTS}/*/*.npy")) and time.monotonic() < deadline:
         time.sleep(0.05)
     os.killpg(process.pid, signal.SIGINT)  # a terminal's Ctrl-C
     _, err = process.communicate(timeout=60)
@@ -265,16 +204,17 @@ def test_ctrl_c_stops_the_workers_and_a_rerun_finishes_from_the_parts(tmp_path, 
     while processes_with_env(tag) and time.monotonic() < deadline:
         time.sleep(0.1)
     assert processes_with_env(tag) == []
-    assert sorted(p.name for p in outdir.iterdir()) == [".skincli-batch.lock", batch_module.PARTS,
-                                                       "manifest.json"]
+    assert sorted(p.name for p in outdir.iterdir()) == [PARTS, "index.html", "manifest.json",
+                                                       "report.json"]
     manifest = json.loads((outdir / "manifest.json").read_text())
     assert manifest["jobs"]["long"]["state"] == "interrupted"
+    assert report(outdir)["jobs"][0]["state"] == "interrupted"
 
     assert run_batch(job_list, outdir, "--workers", 2) == 0
     (job,) = report(outdir)["jobs"]
     assert job["state"] == "done" and job["frames"] == 401 and job["frames_rendered"] < 401
     assert len(video_frames(outdir / "long.mp4")) == 401
-    assert_nothing_partial(outdir)
+    assert_nothing_stray(outdir)
 
 
 def test_parts_left_by_an_interrupted_run_are_not_rendered_again(tmp_path, references):
@@ -282,9 +222,8 @@ def test_parts_left_by_an_interrupted_run_are_not_rendered_again(tmp_path, refer
     as it is: here it holds marked frames, which show up in the output."""
     job_list = write_csv(tmp_path / "jobs.csv", {"arm-bend": ARM_JOBS["arm-bend"]})
     outdir = tmp_path / "out"
-    (job,) = batch_module.read_jobs(job_list, {"size": SIZE})
-    batch_module.prepare([job], tmp_path, outdir)
-    parts = outdir / batch_module.PARTS / job.key[:24]
+    (job,) = parsed_jobs(job_list, outdir, {"size": SIZE})
+    parts = outdir / PARTS / job.key[:24]
     parts.mkdir(parents=True)
     marked = np.full((32, 48, 64, 3), 7, np.uint8)
     np.save(parts / "000000-000032.npy", marked)
@@ -296,7 +235,7 @@ def test_parts_left_by_an_interrupted_run_are_not_rendered_again(tmp_path, refer
     assert (np.asarray(Image.open(outdir / "arm-bend" / "0031.png")) == 7).all()
     ours = (outdir / "arm-bend" / "0032.png").read_bytes()
     assert ours == (references / "arm-bend" / "0032.png").read_bytes()
-    assert_nothing_partial(outdir)
+    assert_nothing_stray(outdir)
 
 
 # ----------------------------------------------------------------------------------------
@@ -336,10 +275,12 @@ def test_bad_rows_fail_alone_with_their_first_error_line(tmp_path, capsys):
 
 def test_columns_become_the_commands_options(tmp_path):
     """Flags take true/false, repeated options a list, paths are the job list's."""
-    command = batch_module.command_of("render")
+    from skincli.commands.rows import command_arguments, command_of
+
+    command = command_of("render")
     fields = {"rig": "rigs/arm", "loop": "yes", "antialias": False, "skeleton": "0",
               "animation-file": ["a.anim", "b.anim"], "max-influences": 2, "camera": "side"}
-    arguments, paths = batch_module.command_arguments(command, "render", fields, tmp_path)
+    arguments = command_arguments(command, "render", fields, tmp_path)
     assert arguments[0] == str(tmp_path / "rigs" / "arm")
     assert "--loop" in arguments and "--skeleton" not in arguments
     # A value option given a yes/no word: the command reads antialias false as off.
@@ -351,11 +292,10 @@ def test_columns_become_the_commands_options(tmp_path):
     files = [arguments[i + 1] for i, a in enumerate(arguments) if a == "--animation-file"]
     assert files == [str(tmp_path / "a.anim"), str(tmp_path / "b.anim")]
     assert arguments[arguments.index("--max-influences") + 1] == "2"
-    assert [given for given, _ in paths] == ["rigs/arm", "a.anim", "b.anim"]
     with pytest.raises(batch_module.SkincliError, match="did you mean max-influences"):
-        batch_module.command_arguments(command, "render", {"max-influence": 2}, tmp_path)
+        command_arguments(command, "render", {"max-influence": 2}, tmp_path)
     with pytest.raises(batch_module.SkincliError, match="cannot be set per job"):
-        batch_module.command_arguments(command, "render", {"jobs": 2}, tmp_path)
+        command_arguments(command, "render", {"jobs": 2}, tmp_path)
 
 
 def test_csv_rows_skip_comments_and_take_defaults(tmp_path):
@@ -376,8 +316,7 @@ def test_input_hash_follows_the_rig_files_bytes(tmp_path):
     job_list = write_csv(tmp_path / "jobs.csv", {"a": (rig, {"output": "a.mp4"})})
 
     def key():
-        (job,) = batch_module.read_jobs(job_list)
-        batch_module.prepare([job], tmp_path, tmp_path / "out")
+        (job,) = parsed_jobs(job_list, tmp_path / "out")
         return job.key
 
     first = key()
@@ -391,9 +330,10 @@ def test_a_second_batch_on_the_same_folder_is_refused(tmp_path, capsys):
     outdir = tmp_path / "out"
     outdir.mkdir()
     job_list = write_csv(tmp_path / "jobs.csv", {"arm-wave": ARM_JOBS["arm-wave"]})
-    with batch_module._locked(outdir):
+    with batch_module.Lock(outdir):
         assert run_batch(job_list, outdir) == 1
     assert "another skincli batch" in capsys.readouterr().err
+    assert not (outdir / "report.json").exists()  # the refused batch wrote nothing
 
 
 def test_progress_reports_jobs_frames_rate_and_time_left(tmp_path, capsys):
@@ -409,7 +349,7 @@ def test_progress_reports_jobs_frames_rate_and_time_left(tmp_path, capsys):
 def test_dask_needs_the_engine_option_for_a_scheduler(tmp_path, capsys):
     job_list = write_csv(tmp_path / "jobs.csv", {"arm-wave": ARM_JOBS["arm-wave"]})
     assert main(["batch", str(job_list), "-o", str(tmp_path), "--scheduler", "tcp://x:1"]) == 2
-    assert "--engine dask" in capsys.readouterr().err
+    assert "need --engine dask" in capsys.readouterr().err
 
 
 def test_report_for_a_rig_without_mesh_says_skeleton(tmp_path, shared):
@@ -460,3 +400,15 @@ def test_a_scheduler_and_workers_started_with_the_dask_commands(tmp_path, refere
             process.terminate()
         for process in started:
             process.wait(30)
+
+
+def test_a_row_may_name_a_bundled_rig(tmp_path):
+    """As on the command line: "twist" is the bundled twist rig, unless the job list's
+    folder has a twist of its own."""
+    from skincli.commands.rows import parse_row
+
+    request = parse_row("render", {"rig": "twist"}, set(), tmp_path, str(tmp_path / "x.mp4"))
+    assert request.rig.path == "twist" and request.rig.paths() == [TWIST]
+    (tmp_path / "twist").mkdir()
+    request = parse_row("render", {"rig": "twist"}, set(), tmp_path, str(tmp_path / "x.mp4"))
+    assert request.rig.path == str(tmp_path / "twist")

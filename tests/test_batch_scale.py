@@ -1,0 +1,289 @@
+"""skincli batch at scale (issue 19): a rerun decides from sizes and times and hashes only
+what changed; each worker on a GPU host takes its own EGL device; Dask's own retries are
+off so --retries is the one budget; workers unlike the client fail the batch naming
+their host; --scheduler-file and DASK_SCHEDULER_ADDRESS are honoured; --quiet silences
+Dask; and a simulated large run (tiny jobs, workers killed and stopped from outside)
+accounts for every job with every output right (bench/batch_simulation.py, smaller)."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from skincli.batch import gpus
+from tests.batch_helpers import (ARM_JOBS, batch_command, fault_environment, markers, report,
+                                 run_batch, run_subprocess, wait_for, write_csv)
+from tests.conftest import ARM
+
+
+def needs_dask():
+    pytest.importorskip("distributed", reason="Dask distributed (skincli[dask]) is not installed")
+
+
+# ----------------------------------------------------------------------------------------
+# Reruns: sizes and times first
+
+
+def settled_copy(source: Path, target: Path) -> Path:
+    """A copy of a rig whose files are an hour old (as inputs usually are)."""
+    shutil.copytree(source, target)
+    for path in target.iterdir():
+        old = time.time() - 3600
+        os.utime(path, (old, old))
+    return target
+
+
+def test_a_rerun_hashes_only_the_files_whose_size_or_time_changed(tmp_path, monkeypatch):
+    import skincli.batch.inputs as inputs
+    import skincli.batch.manifest as manifest
+
+    rig = settled_copy(ARM, tmp_path / "arm")
+    jobs = {f"j{i}": (rig, {"animation": "wave", "frames": str(i), "output": f"j{i}.png"})
+            for i in range(4)}
+    job_list = write_csv(tmp_path / "jobs.csv", jobs)
+    outdir = tmp_path / "out"
+    assert run_batch(job_list, outdir, "--workers", 1) == 0
+    hashed = []
+    for module in (inputs, manifest):
+        real = module.file_sha256
+        monkeypatch.setattr(module, "file_sha256", lambda path, real=real: hashed.append(Path(path).name)
+                            or real(path))
+
+    def rerun() -> dict:
+        hashed.clear()
+        assert run_batch(job_list, outdir, "--workers", 1) == 0
+        return {job["name"]: job["state"] for job in report(outdir)["jobs"]}
+
+    assert rerun() == dict.fromkeys(jobs, "skipped") and hashed == []
+    later = time.time() + 5
+    os.utime(outdir / "j0.png", (later, later))  # touched, same bytes
+    assert rerun() == dict.fromkeys(jobs, "skipped") and hashed == ["j0.png"]
+    assert rerun() == dict.fromkeys(jobs, "skipped") and hashed == []  # its new time was kept
+    picture = bytearray((outdir / "j1.png").read_bytes())
+    picture[-20] ^= 0xFF  # other bytes, same size
+    (outdir / "j1.png").write_bytes(bytes(picture))
+    assert rerun() == {**dict.fromkeys(jobs, "skipped"), "j1": "done"} and hashed == ["j1.png"]
+    weights = next(rig.glob("*.weights"))
+    os.utime(weights, (later, later))  # an input touched, same bytes: hashed once for all jobs
+    assert rerun() == dict.fromkeys(jobs, "skipped") and hashed == [weights.name]
+    weights.write_text(weights.read_text() + "\n")  # an input changed: every job runs again
+    os.utime(weights, (later + 5, later + 5))
+    assert rerun() == dict.fromkeys(jobs, "done")
+
+
+# ----------------------------------------------------------------------------------------
+# GPUs
+
+
+def test_egl_devices_come_from_the_allocation_or_the_device_nodes():
+    assert gpus.devices({"SKINCLI_EGL_DEVICES": "2,3", "CUDA_VISIBLE_DEVICES": "0"}) == ["2", "3"]
+    assert gpus.devices({"CUDA_VISIBLE_DEVICES": "1, 4"}) == ["1", "4"]
+    assert gpus.devices({"CUDA_VISIBLE_DEVICES": ""}) == []
+    assert gpus.devices({"CUDA_VISIBLE_DEVICES": "-1"}) == []
+    found = sorted(int(p.name[len("nvidia"):]) for p in Path("/dev").glob("nvidia[0-9]*")
+                   if p.name[len("nvidia"):].isdigit())
+    assert gpus.devices({}) == [str(n) for n in found]  # this machine's own nodes (none here)
+
+
+def test_each_worker_slot_takes_its_own_device_in_turn():
+    devices = ["0", "1", "2"]
+    assert [gpus.slot_environment(slot, devices) for slot in range(4)] == [
+        {"EGL_DEVICE_ID": "0"}, {"EGL_DEVICE_ID": "1"}, {"EGL_DEVICE_ID": "2"}, {"EGL_DEVICE_ID": "0"}]
+    assert gpus.slot_environment(0, []) == {}
+
+
+def test_auto_workers_are_one_per_gpu_with_egl_and_one_per_core_otherwise(monkeypatch):
+    from skincli.batch.engines import default_workers
+
+    monkeypatch.setenv("SKINCLI_EGL_DEVICES", "0,1,2")
+    assert default_workers("egl", cores=16) == 3
+    assert default_workers("osmesa", cores=16) == 16
+    monkeypatch.setenv("SKINCLI_EGL_DEVICES", "")
+    assert default_workers("egl", cores=16) == 16
+
+
+def test_pool_workers_get_their_slot_environment_and_a_replacement_keeps_it(tmp_path):
+    """What the local engine does with the devices: each worker process has its own
+    EGL_DEVICE_ID, and the worker that replaces a dead one has the dead one's."""
+    from skincli.parallel import WorkerPool
+    from tests import parallel_tasks
+
+    def devices(pool) -> dict:
+        """pid -> EGL_DEVICE_ID, asked of every worker."""
+        for slot in range(pool.size):
+            pool.submit(slot, parallel_tasks.environment, "EGL_DEVICE_ID")
+        outcomes: list = []
+        wait_for(lambda: outcomes.extend(pool.wait(1.0)) or len(outcomes) == pool.size, 60, "answers")
+        return {pid: value for value, pid in (o.value for o in outcomes)}
+
+    with WorkerPool(2, slot_environment=lambda slot: gpus.slot_environment(slot, ["3", "5"])) as pool:
+        before = devices(pool)
+        assert sorted(before.values()) == ["3", "5"]
+        dying = pool.submit("x", parallel_tasks.exit_once, str(tmp_path / "marker"), 1)
+        lost = wait_for(lambda: pool.wait(1.0), 60, "the worker to die")
+        assert [o.status for o in lost] == ["lost"]
+        after = devices(pool)
+        (replacement,) = set(after) - set(before)
+        assert dying not in after and after[replacement] == before[dying]
+
+
+def test_dask_workers_started_by_hand_claim_different_devices(tmp_path):
+    """`dask worker --preload skincli.batch.gpus`: each worker process on a host holds
+    a device no other live one holds; when one ends its device is free again."""
+    code = ("import sys, time; from skincli.batch import gpus; "
+            f"print(gpus.claim(['0', '1'], {str(tmp_path)!r}), flush=True); time.sleep(60)")
+    first = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    second = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    try:
+        claimed = sorted([first.stdout.readline().strip(), second.stdout.readline().strip()])
+        assert claimed == ["0", "1"]
+    finally:
+        first.kill()
+        first.wait()
+    third = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    try:
+        assert third.stdout.readline().strip() in ("0", "1")
+    finally:
+        for process in (second, third):
+            process.kill()
+            process.wait()
+
+
+# ----------------------------------------------------------------------------------------
+# Dask: quiet, one retry budget, versions, scheduler files
+
+
+@pytest.mark.slow
+def test_dask_says_it_starts_a_local_cluster_and_quiet_means_quiet(tmp_path):
+    """A worker killed mid-part makes Dask log an error: shown (through skincli's lines)
+    normally, and nothing at all on stderr under --quiet."""
+    needs_dask()
+    job_list = write_csv(tmp_path / "jobs.csv", {"arm-bend": ARM_JOBS["arm-bend"]})
+    loud = run_subprocess(batch_command(job_list, tmp_path / "loud", "--engine", "dask", "--workers", 2),
+                          fault_environment(f"write_part:exit:{tmp_path / 'a'}:1"))
+    assert loud.returncode == 0, loud.stderr
+    assert "starting a local cluster of 2 workers on 127.0.0.1" in loud.stderr
+    dask_lines = [line for line in loud.stderr.splitlines() if "dask" in line.lower()
+                  and "starting a local cluster" not in line]
+    assert dask_lines and all(line.startswith("skincli: dask: ") for line in dask_lines), loud.stderr
+    quiet = run_subprocess(batch_command(job_list, tmp_path / "quiet", "--engine", "dask", "--workers", 2,
+                                         "--quiet"), fault_environment(f"write_part:exit:{tmp_path / 'b'}:1"))
+    assert quiet.returncode == 0 and quiet.stderr == ""
+    assert len(markers(tmp_path / "b")) == 1 and report(tmp_path / "quiet")["summary"]["done"] == 1
+
+
+class Scheduler:
+    """`dask scheduler` on loopback with its scheduler file, and `dask worker`s started
+    with their own environment (faults, another version)."""
+
+    def __init__(self, folder: Path):
+        self.file = folder / "scheduler.json"
+        self.dask = str(Path(sys.executable).with_name("dask"))
+        self.env = {**os.environ, "PYOPENGL_PLATFORM": "osmesa"}
+        self.process = subprocess.Popen([self.dask, "scheduler", "--host", "127.0.0.1", "--port", "0",
+                                         "--no-dashboard", "--scheduler-file", str(self.file)],
+                                        env=self.env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        wait_for(lambda: self.file.is_file() and self.file.stat().st_size > 0, 120, "the scheduler file",
+                 self.process)
+        self.address = json.loads(self.file.read_text())["address"]
+        self.workers: list[subprocess.Popen] = []
+
+    def start_workers(self, env: dict, count: int = 2) -> None:
+        self.workers.append(subprocess.Popen(
+            [self.dask, "worker", self.address, "--nworkers", str(count), "--nthreads", "1",
+             "--no-dashboard"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            start_new_session=True))
+        wait_for(lambda: self.worker_count() == count, 120, "the workers to join")
+
+    def worker_count(self) -> int:
+        from distributed import Client
+
+        with Client(self.address, timeout=30) as client:
+            return len(client.scheduler_info()["workers"])
+
+    def stop_workers(self) -> None:
+        """Every worker process of the `dask worker`s, at once (nannies and workers)."""
+        for process in self.workers:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait(60)
+        self.workers = []
+        wait_for(lambda: self.worker_count() == 0, 120, "the workers to leave")
+
+    def allowed_failures(self) -> int:
+        from distributed import Client
+
+        with Client(self.address, timeout=30) as client:
+            return client.run_on_scheduler(lambda dask_scheduler: dask_scheduler.allowed_failures)
+
+    def close(self) -> None:
+        for process in self.workers:
+            os.killpg(process.pid, signal.SIGKILL)
+        self.process.terminate()
+        for process in self.workers + [self.process]:
+            process.wait(60)
+
+
+@pytest.mark.slow
+def test_an_external_scheduler_one_retry_budget_versions_and_scheduler_files(tmp_path):
+    """On a scheduler and workers started with the dask commands (docs/batch.md):
+    workers claiming another skincli version fail the batch at once, naming their host;
+    a part that kills its worker every time runs 1 + --retries times in all, not also
+    Dask's allowed-failures more (restored afterwards); --scheduler-file and
+    DASK_SCHEDULER_ADDRESS each find the scheduler."""
+    needs_dask()
+    scheduler = Scheduler(tmp_path)
+    try:
+        job_list = write_csv(tmp_path / "jobs.csv", {"arm-wave": ARM_JOBS["arm-wave"]})
+        scheduler.start_workers(fault_environment(SKINCLI_TEST_WORKER_VERSION="9.9.9"))
+        other = run_subprocess(batch_command(job_list, tmp_path / "other", "--engine", "dask",
+                                             "--scheduler-file", scheduler.file, "--quiet"),
+                               fault_environment(), timeout=180)
+        assert other.returncode == 1
+        assert "runs skincli 9.9.9" in other.stderr and socket.gethostname() in other.stderr
+        assert other.stderr.count("skincli: error:") == 1 and "Traceback" not in other.stderr
+        scheduler.stop_workers()
+
+        marker = tmp_path / "killed"  # the job is one task: each attempt claims one marker
+        scheduler.start_workers(fault_environment(f"encode:exit:{marker}:10"))
+        before = scheduler.allowed_failures()
+        poison = run_subprocess(batch_command(job_list, tmp_path / "poison", "--engine", "dask",
+                                              "--retries", 1, "--quiet"),
+                                fault_environment(DASK_SCHEDULER_ADDRESS=scheduler.address), timeout=300)
+        assert poison.returncode == 1, poison.stderr
+        (job,) = report(tmp_path / "poison")["jobs"]
+        lost = [a for a in job["attempts"] if a["status"] == "lost"]
+        assert len(lost) == 2 and len(markers(marker)) == 2
+        assert all(a["worker"].startswith("tcp://127.0.0.1:") and a["host"] for a in lost)
+        assert "tried 2 times" in job["error"]
+        assert report(tmp_path / "poison")["scheduler"] == scheduler.address
+        assert scheduler.allowed_failures() == before
+    finally:
+        scheduler.close()
+
+
+# ----------------------------------------------------------------------------------------
+# A large run, smaller
+
+
+@pytest.mark.slow
+def test_a_simulated_run_with_a_kill_and_a_stop_accounts_for_every_job(tmp_path):
+    """bench/batch_simulation.py with 60 tiny jobs on a local Dask cluster of 2 workers,
+    one worker killed and one stopped from outside at random moments."""
+    needs_dask()
+    from bench.batch_simulation import simulate
+
+    result = simulate(tmp_path, jobs=60, workers=2, kills=1, stops=1, task_timeout=10)
+    assert result["exit_status"] == 0, result["stderr"]
+    assert result["accounted"] and result["states"] == {"done": 60}
+    assert result["wrong_count"] == 0
+    assert [f["action"] for f in result["faults"]].count("kill") == 1
+    assert [f["action"] for f in result["faults"]].count("stop") == 1
