@@ -240,7 +240,8 @@ def _prepare(job: Job, base: Path, outdir: Path, digests: dict) -> None:
 
 
 # Options that decide what is loaded (the rest decide what is done with it).
-RIG_OPTIONS = ("rig", "mesh", "skeleton", "skeleton-file", "animation-file", "weights")
+RIG_OPTIONS = ("rig", "mesh", "skeleton", "skeleton-file", "animation-file", "weights", "motion",
+               "motion-clip", "map", "body")
 
 
 def _safe_name(name: str) -> str:
@@ -474,12 +475,13 @@ def _context(spec: TaskSpec):
 
 
 def _rig(spec: TaskSpec):
-    """The job's rig, loaded once per worker (and kept for its other parts)."""
-    from .run import load_rig
+    """The job's rig (with its --motion retargeted onto it), loaded once per worker (and
+    kept for its other parts)."""
+    from .run import request_rig
 
     rig = _RIGS.get(spec.rig_key)
     if rig is None:
-        rig = _RIGS.put(spec.rig_key, load_rig(spec.request.rig, _context(spec)))
+        rig = _RIGS.put(spec.rig_key, request_rig(spec.request, _context(spec)))
     return rig
 
 

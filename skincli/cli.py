@@ -1,4 +1,4 @@
-"""The command line: ``skincli inspect|render|weights|export|compare|batch``.
+"""The command line: ``skincli inspect|render|weights|export|compare|retarget|batch``.
 
 Each command lives in ``skincli/commands/<name>.py`` and imports its heavy
 dependencies (pyrender, trimesh, numba) inside the command, so ``skincli --help``
@@ -23,6 +23,7 @@ COMMANDS = {
     "weights": "weights",
     "export": "export",
     "compare": "compare",
+    "retarget": "retarget",
     "batch": "batch",
 }
 

@@ -73,6 +73,23 @@ class RigSource:
 
 
 @dataclass(frozen=True)
+class MotionSource:
+    """Motion from another file, retargeted onto the request's rig (``skincli.retarget``):
+    ``path`` (a BVH, glTF, FBX or native rig, or a bundled rig's name), ``clip`` (its
+    clip's name or index; None: the first) and ``map`` ("auto" or a map file). The
+    request's timing then refers to that clip."""
+
+    path: str
+    clip: str | None = None
+    map: str = "auto"
+
+    def validate(self, timing: "Timing") -> None:
+        if timing.animation not in ("0", "", None):
+            raise RequestError("--animation", "with --motion the clip is the motion's: name it "
+                               "with --motion-clip")
+
+
+@dataclass(frozen=True)
 class Timing:
     """Which clip and which of its times: ``animation`` (name or index), ``frames`` (a
     spec in the clip's key frames, ``timeline.parse_frames``; None: the whole clip),
@@ -147,9 +164,11 @@ class RenderRequest:
     look: Look = field(default_factory=Look)
     output: str = "cat.mp4"
     jobs: int | str = "auto"
+    motion: MotionSource | None = None
 
     def validate(self) -> "RenderRequest":
         _choice("--mode", self.mode, MODES)
+        _motion(self)
         _validate_parts(self)
         _jobs(self.jobs)
         return self
@@ -170,8 +189,10 @@ class WeightsRequest:
     skinning: Skinning = field(default_factory=Skinning)
     look: Look = field(default_factory=Look)
     output: str = "cat-weights.png"
+    motion: MotionSource | None = None
 
     def validate(self) -> "WeightsRequest":
+        _motion(self)
         _choice("view", self.view, WEIGHT_VIEWS)
         if (self.view == "bone") != (self.bone is not None):
             raise RequestError("--bone", "give a bone exactly for the one-bone view")
@@ -196,8 +217,10 @@ class CompareRequest:
     max_influences: int | None = None
     look: Look = field(default_factory=Look)
     output: str = "cat-compare.mp4"
+    motion: MotionSource | None = None
 
     def validate(self) -> "CompareRequest":
+        _motion(self)
         if not self.methods or len(set(self.methods)) != len(self.methods):
             raise RequestError("--methods", "give each method once")
         for method in self.methods:
@@ -221,8 +244,10 @@ class ExportRequest:
     skinning: Skinning = field(default_factory=Skinning)
     output: str = "cat.npz"
     jobs: int | str = "auto"
+    motion: MotionSource | None = None
 
     def validate(self) -> "ExportRequest":
+        _motion(self)
         if self.times is not None and self.timing.frames is not None:
             raise RequestError("--times", "give --times or --frames, not both")
         if self.times is not None and not self.times:
@@ -230,6 +255,25 @@ class ExportRequest:
         self.timing.validate()
         self.skinning.validate()
         _jobs(self.jobs)
+        return self
+
+
+RETARGET_FORMATS = (".glb", ".anim", ".bvh")
+
+
+@dataclass(frozen=True)
+class RetargetRequest:
+    """``skincli retarget``: the rig playing ``motion``'s clips (its one clip where
+    ``motion.clip`` names it), written to ``output``: .glb (the whole rig with the new
+    clips), .anim (the clips as native text) or .bvh (the skeleton and one clip)."""
+
+    rig: RigSource
+    motion: MotionSource
+    output: str
+
+    def validate(self) -> "RetargetRequest":
+        if Path(self.output).suffix.lower() not in RETARGET_FORMATS:
+            raise RequestError("--output", f"{self.output!r}: give a {', '.join(RETARGET_FORMATS)} file")
         return self
 
 
@@ -241,6 +285,11 @@ def _validate_parts(request) -> None:
     request.timing.validate()
     request.skinning.validate()
     validate_look(request.look)
+
+
+def _motion(request) -> None:
+    if request.motion is not None:
+        request.motion.validate(request.timing)
 
 
 def _choice(option: str, value, choices) -> None:
@@ -311,6 +360,6 @@ def parse_jobs(text) -> int | str:
     return count
 
 
-__all__ = ["RigSource", "Timing", "Look", "Skinning", "validate_look", "RenderRequest", "WeightsRequest",
-           "CompareRequest", "ExportRequest", "RequestError", "REQUESTS", "replace",
-           "parse_size", "parse_color", "parse_antialias", "parse_fps", "parse_jobs"]
+__all__ = ["RigSource", "MotionSource", "Timing", "Look", "Skinning", "validate_look", "RenderRequest",
+           "WeightsRequest", "CompareRequest", "ExportRequest", "RetargetRequest", "RequestError", "REQUESTS",
+           "replace", "parse_size", "parse_color", "parse_antialias", "parse_fps", "parse_jobs"]

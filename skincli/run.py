@@ -20,7 +20,8 @@ import numpy as np
 from .errors import SkincliError
 from .frames import Poser, Posing
 from .progress import Progress, note
-from .requests import CompareRequest, ExportRequest, RenderRequest, RequestError, Timing, WeightsRequest
+from .requests import (CompareRequest, ExportRequest, RenderRequest, RequestError, RetargetRequest, Timing,
+                       WeightsRequest)
 
 # The turntable of a rig without clips: this long at the output rate.
 ORBIT_SECONDS = 4.0
@@ -54,6 +55,34 @@ def load_rig(source, context: Context):
     rig = source.load()
     context.report(rig.findings)
     return rig
+
+
+def request_rig(request, context: Context):
+    """The rig a request names; with ``request.motion``, the motion's clip retargeted onto
+    it becomes its only clip (so the request's timing refers to that clip)."""
+    rig = load_rig(request.rig, context)
+    motion = getattr(request, "motion", None)
+    return rig if motion is None else with_motion(rig, motion, context)
+
+
+def with_motion(rig, motion, context: Context, every_clip: bool = False):
+    """``rig`` playing ``motion`` (a MotionSource): its clip, or with ``every_clip`` all
+    of them, retargeted (``skincli.retarget``); the map and scale noted."""
+    from dataclasses import replace
+
+    from .requests import RigSource
+    from .retarget import prepare
+
+    source = load_rig(RigSource(motion.path), context)
+    if not source.animations:
+        raise SkincliError("has no animations to retarget", source.source, code="NO_ANIMATION")
+    clips = source.animations if every_clip else [source.clip(motion.clip or 0)]
+    retargeting = prepare(source, rig, motion.map)
+    found = retargeting.report()
+    context.note(f"skincli: retargeting {', '.join(c.name for c in clips)} from {source.name} "
+                 f"onto {rig.name}: {len(found['map'])} joints mapped ({found['how']}), "
+                 f"scale {found['scale']:.4g}, source unit {found['source']['unit']}")
+    return replace(rig, animations=[retargeting.clip(c) for c in clips], checked=True)
 
 
 # ---------------------------------------------------------------- which times
@@ -199,7 +228,7 @@ def render(request: RenderRequest, context: Context = Context()) -> None:
     check_output(request.output)
     if request.jobs != "auto" and request.jobs > 1:
         prepare_render_workers(request.look.backend)  # loads while the rig is read
-    setup = render_setup(request, load_rig(request.rig, context), context)
+    setup = render_setup(request, request_rig(request, context), context)
     count = len(setup.times.times)
     workers = render_jobs(request.jobs, setup.poser, count, request.look.size, setup.style)
     if workers > 1:
@@ -215,7 +244,7 @@ def weights(request: WeightsRequest, context: Context = Context()) -> None:
 
     request.validate()
     check_output(request.output)
-    setup = weights_setup(request, load_rig(request.rig, context), context)
+    setup = weights_setup(request, request_rig(request, context), context)
     plan = setup.plan(request.look)
     write_frames(render_frames(setup.poser, plan), request.output, setup.times.rate, len(plan),
                  context)
@@ -234,7 +263,7 @@ def compare(request: CompareRequest, context: Context = Context()) -> None:
 
     request.validate()
     check_output(request.output)
-    rig = load_rig(request.rig, context)
+    rig = request_rig(request, context)
     if rig.mesh is None or rig.skin is None:
         raise SkincliError("has no skinned mesh to compare skinning methods on", rig.source,
                            code="NO_MESH")
@@ -301,7 +330,7 @@ def export(request: ExportRequest, context: Context = Context()) -> list[Path]:
     request.validate()
     kind = files.output_format(request.output)
     check_writable(files.output_paths(request.output, 1))  # before loading anything
-    rig = load_rig(request.rig, context)
+    rig = request_rig(request, context)
     if kind == ".glb":
         if request.times is not None or request.timing.frames is not None:
             context.note("skincli: note: a .glb holds every clip whole; --times/--frames are ignored")
@@ -358,3 +387,51 @@ def _write_export(rig, posing, times: Times, kind: str, paths, request, context)
                 files.write_frame_files(paths, contents, progress.advance)
     finally:
         progress.close()  # ends a redrawn line, so an error message starts a line of its own
+
+
+# ---------------------------------------------------------------- retarget
+
+
+def retarget(request: RetargetRequest, context: Context = Context()) -> Path:
+    """``skincli retarget``: see RetargetRequest. -> the file written."""
+    from .export import write_glb_file
+    from .files import check_writable, made_folders
+    from .formats.bvh_writer import write_bvh
+    from .formats.native import write_animations
+
+    request.validate()
+    path = Path(request.output)
+    check_writable([path])
+    rig = with_motion(load_rig(request.rig, context), request.motion, context,
+                      every_clip=request.motion.clip is None)
+    kind = path.suffix.lower()
+    clips = rig.animations if kind == ".glb" else [evenly_keyed(c, context) for c in rig.animations]
+    with made_folders([path.parent]):
+        if kind == ".glb":
+            write_glb_file(rig, path)
+        elif kind == ".anim":
+            write_animations(path, rig.skeleton, clips)
+        else:
+            if len(clips) > 1:
+                context.note(f"skincli: note: a BVH file holds one clip: writing {clips[0].name!r} "
+                             "(name another with --motion-clip)")
+            write_bvh(path, rig.skeleton, clips[0])
+    context.note(f"wrote {path}: {rig.name} with {', '.join(c.name for c in clips)}")
+    return path
+
+
+def evenly_keyed(clip, context: Context):
+    """The clip keyed every 1/fps seconds from its start, as .anim and BVH files are:
+    itself, or resampled at its fps where its keys are not evenly spaced (FBX curves)."""
+    from .formats.bvh_writer import uniform_clip
+    from .model import Clip
+    from .sample import sample_clip
+
+    if uniform_clip(clip):
+        return clip
+    count = int(round(clip.duration * clip.fps)) + 1
+    times = clip.start + np.arange(count) / clip.fps
+    translations, rotations, scales = sample_clip(clip, times)
+    context.note(f"skincli: note: clip {clip.name!r} is not keyed evenly; resampled at "
+                 f"{clip.fps:g} fps ({count} keys)")
+    return Clip(clip.name, times, translations, rotations, scales, clip.fps)

@@ -69,6 +69,22 @@ def clip_options(command):
     ])
 
 
+def motion_options(command):
+    """--motion SOURCE, --motion-clip NAME|INDEX, --map auto|FILE: another file's motion
+    retargeted onto RIG."""
+    return _decorate(command, [
+        click.option("--motion", metavar="SOURCE", type=click.Path(dir_okay=True),
+                     help="Play this file's motion on RIG, retargeted (a BVH, glTF, FBX or rig "
+                     "folder). Times, --frames, --fps, --loop and --interp refer to its clip."),
+        click.option("--motion-clip", metavar="NAME|INDEX",
+                     help="The clip of --motion to play (default: its first)."),
+        click.option("--map", "joint_map", metavar="auto|FILE", type=click.Path(dir_okay=False),
+                     help="How --motion's joints map onto RIG's: auto (by the naming schemes "
+                     "and the hierarchy, the default) or a file of 'SOURCE_JOINT TARGET_JOINT' "
+                     "lines."),
+    ])
+
+
 def skinning_options(command):
     return _decorate(command, [
         click.option("--skinning", type=click.Choice(requests.SKINNING), default="lbs",
@@ -127,6 +143,20 @@ def jobs_option(command):
 def rig_source(params: dict) -> requests.RigSource:
     return requests.RigSource(params.get("rig"), params.get("mesh"), params.get("skeleton"),
                               tuple(params.get("animation_files") or ()), params.get("weights"))
+
+
+def motion_source(params: dict, path=None) -> requests.MotionSource | None:
+    """The MotionSource of --motion (or ``path``), --motion-clip and --map; None without.
+    A --map of "auto" means auto even as a path (job lists resolve it like one)."""
+    path = path or params.get("motion")
+    if path is None:
+        if params.get("motion_clip") or params.get("joint_map"):
+            raise click.UsageError("--motion-clip and --map go with --motion")
+        return None
+    chosen = params.get("joint_map")
+    if chosen is None or (Path(chosen).name == "auto" and not Path(chosen).exists()):
+        chosen = "auto"
+    return requests.MotionSource(str(path), params.get("motion_clip"), str(chosen))
 
 
 def timing(params: dict) -> requests.Timing:

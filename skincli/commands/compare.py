@@ -13,7 +13,7 @@ from __future__ import annotations
 import click
 
 from .common import (clip_options, default_output, look, look_options, max_influences_option,
-                     rig_options, rig_source, run_request, timing)
+                     motion_options, motion_source, rig_options, rig_source, run_request, timing)
 
 
 def _parse_methods(ctx, param, value):
@@ -35,7 +35,8 @@ def request_of(params: dict):
 
     return CompareRequest(rig_source(params), params["methods"], timing(params), params["mode"],
                           bool(params["show_skeleton"]), params.get("max_influences"), look(params),
-                          params.get("output") or default_output(params.get("rig"), "-compare.mp4"))
+                          params.get("output") or default_output(params.get("rig"), "-compare.mp4"),
+                          motion_source(params))
 
 
 @click.command("compare")
@@ -43,6 +44,7 @@ def request_of(params: dict):
 @click.option("--methods", default="lbs,dqs,cor", show_default=True, callback=_parse_methods,
               metavar="M,M,...", help="Skinning methods, one panel each, left to right.")
 @clip_options
+@motion_options
 @click.option("--mode", type=click.Choice(["skin", "distortion"]), default="skin",
               show_default=True, help="skin: the shaded mesh; distortion: the change of "
               "surface area against the rest pose (blue shrinks, red grows).")

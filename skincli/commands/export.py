@@ -8,8 +8,8 @@ import math
 
 import click
 
-from .common import (clip_options, jobs_option, rig_options, rig_source, run_request, skinning,
-                     skinning_options, timing)
+from .common import (clip_options, jobs_option, motion_options, motion_source, rig_options, rig_source,
+                     run_request, skinning, skinning_options, timing)
 
 
 def parse_times(text: str) -> tuple[float, ...]:
@@ -39,12 +39,13 @@ def request_of(params: dict):
     if params.get("times") is not None and params.get("frames") is not None:
         raise click.UsageError("give --times or --frames, not both")
     return ExportRequest(rig_source(params), timing(params), params.get("times"), skinning(params),
-                         params["output"], params.get("jobs", "auto"))
+                         params["output"], params.get("jobs", "auto"), motion_source(params))
 
 
 @click.command("export")
 @rig_options
 @clip_options
+@motion_options
 @click.option("--times", callback=_parse_times, metavar="T1,T2,...",
               help="Clip times in seconds, on the clip's own time axis (instead of --frames).")
 @skinning_options

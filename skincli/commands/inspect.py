@@ -18,10 +18,17 @@ SUBJECTS = ("file", "skeleton", "animation", "mesh", "weights")
 @rig_options
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of text.")
 @click.option("--check", is_flag=True, help="List every finding about the input (with --json as JSON).")
+@click.option("--map", "motion", metavar="SOURCE", type=click.Path(dir_okay=True),
+              help="Show how SOURCE's joints map onto RIG's for --motion: the map, the joints "
+              "left out on both sides, the axes, sizes, units and scale.")
+@click.option("--map-file", type=click.Path(dir_okay=False),
+              help="With --map: a map file to use instead of the automatic map.")
 @click.pass_context
-def inspect_command(ctx, subject, rig, mesh, skeleton, animation_files, weights, as_json, check):
+def inspect_command(ctx, subject, rig, mesh, skeleton, animation_files, weights, as_json, check,
+                    motion, map_file):
     """Show a rig's skeleton tree, clips, mesh and weight statistics (all by default),
-    and what the file declares (unit, axes) when it declares anything.
+    and what the file declares (unit, axes) when it declares anything; with --map
+    SOURCE, how SOURCE's motion would be retargeted onto RIG.
 
     RIG defaults to the bundled cat.
     """
@@ -39,6 +46,10 @@ def inspect_command(ctx, subject, rig, mesh, skeleton, animation_files, weights,
 
     source = RigSource(rig, mesh, skeleton, tuple(animation_files), weights)
     loaded = load_rig(source, context_of(ctx))
+    if motion is not None:
+        return _map(ctx, loaded, motion, map_file, as_json)
+    if map_file is not None:
+        raise click.UsageError("--map-file goes with --map SOURCE")
     subjects = [subject] if subject else [s for s in SUBJECTS if s != "file" or loaded.metadata]
     reports = {name: diagnose.REPORTS[name](loaded) for name in subjects}
     if as_json:
@@ -50,6 +61,22 @@ def inspect_command(ctx, subject, rig, mesh, skeleton, animation_files, weights,
         click.echo("")
         for line in TEXT[name](reports[name]):
             click.echo(line)
+
+
+def _map(ctx, target, motion, map_file, as_json):
+    """The retargeting report of SOURCE onto the loaded rig (``retarget.report``)."""
+    from ..requests import RigSource
+    from ..retarget import prepare
+    from ..retarget.report import report_lines
+    from ..run import load_rig
+
+    source = load_rig(RigSource(motion), context_of(ctx))
+    found = prepare(source, target, map_file or "auto").report()
+    if as_json:
+        click.echo(json.dumps({"source": source.source, "target": target.source, **found}, indent=2))
+        return
+    for line in report_lines(found, source.name, target.name):
+        click.echo(line)
 
 
 def _check(ctx, rig, mesh, skeleton, animation_files, weights, as_json):

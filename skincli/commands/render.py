@@ -5,23 +5,36 @@ from __future__ import annotations
 
 import click
 
-from .common import (clip_options, default_output, jobs_option, look, look_options, rig_options,
-                     rig_source, run_request, skinning, skinning_options, timing)
+from .common import (clip_options, default_output, jobs_option, look, look_options, motion_options,
+                     motion_source, rig_options, rig_source, run_request, skinning, skinning_options,
+                     timing)
+
+# The body `--body` plays a skeleton's motion on.
+BODY = "mannequin"
 
 
 def request_of(params: dict):
     """The RenderRequest of ``skincli render``'s parsed options."""
-    from ..requests import RenderRequest
+    from ..requests import RenderRequest, RigSource
 
-    return RenderRequest(rig_source(params), timing(params), params["mode"],
-                         bool(params["show_skeleton"]), skinning(params), look(params),
+    rig, motion = rig_source(params), motion_source(params)
+    if params.get("body"):
+        if motion is not None or params.get("rig") is None:
+            raise click.UsageError("--body plays RIG's motion on the mannequin: give RIG (a "
+                                   "BVH, say) and no --motion")
+        rig, motion = RigSource(BODY), motion_source(params, params["rig"])
+    return RenderRequest(rig, timing(params), params["mode"], bool(params["show_skeleton"]),
+                         skinning(params), look(params),
                          params.get("output") or default_output(params.get("rig"), ".mp4"),
-                         params.get("jobs", "auto"))
+                         params.get("jobs", "auto"), motion)
 
 
 @click.command("render")
 @rig_options
 @clip_options
+@motion_options
+@click.option("--body", is_flag=True, help="Play RIG's motion (a BVH, say) on the bundled "
+              "mannequin: the same as 'render mannequin --motion RIG'.")
 @click.option("--mode", type=click.Choice(["skin", "bind", "skeleton", "weights", "distortion"]),
               default="skin", show_default=True, help="skin: the animated mesh (a rig without "
               "clips: its default pose, the joints' own transforms); bind: the mesh as stored, "
@@ -47,6 +60,8 @@ def render_command(ctx, **params):
       skincli render fox.glb -a Run --skeleton -o run.gif
       skincli render --frames 12 --camera side -o pose.png
       skincli render --orbit --fps 60 --floor grid -o turntable.mp4
+      skincli render walk.bvh --body -o walk.mp4   # mocap on the mannequin
+      skincli render Flair.fbx --motion walk.bvh   # a character walking to a BVH
 
     The camera is fitted once to every requested frame, so nothing leaves the picture.
     RIG is a rig folder, a .glb/.gltf/.bvh/.fbx file or a bundled rig's name (cat,

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import click
 
-from .common import (clip_options, default_output, look, look_options, rig_options, rig_source,
-                     run_request, skinning, skinning_options, timing)
+from .common import (clip_options, default_output, look, look_options, motion_options, motion_source,
+                     rig_options, rig_source, run_request, skinning, skinning_options, timing)
 
 
 def request_of(params: dict):
@@ -31,7 +31,7 @@ def request_of(params: dict):
                                                     "-weights" + (".mp4" if animated else ".png"))
     return WeightsRequest(rig_source(params), view, params.get("bone"), params.get("show_skeleton"),
                           bool(params.get("flat")), timing(params), skinning(params), look(params),
-                          output)
+                          output, motion_source(params))
 
 
 @click.command("weights")
@@ -45,6 +45,7 @@ def request_of(params: dict):
               "colour. (By default surfaces turned away from the camera darken a little so "
               "the shape reads; those facing it keep their exact colour.)")
 @clip_options
+@motion_options
 @skinning_options
 @look_options
 @click.option("-o", "--output", metavar="OUT",
