@@ -241,7 +241,7 @@ def _prepare(job: Job, base: Path, outdir: Path, digests: dict) -> None:
 
 # Options that decide what is loaded (the rest decide what is done with it).
 RIG_OPTIONS = ("rig", "mesh", "skeleton", "skeleton-file", "animation-file", "weights", "motion",
-               "motion-clip", "map", "body")
+               "motion-clip", "map", "body", "plant-feet")
 
 
 def _safe_name(name: str) -> str:

@@ -76,12 +76,14 @@ class RigSource:
 class MotionSource:
     """Motion from another file, retargeted onto the request's rig (``skincli.retarget``):
     ``path`` (a BVH, glTF, FBX or native rig, or a bundled rig's name), ``clip`` (its
-    clip's name or index; None: the first) and ``map`` ("auto" or a map file). The
-    request's timing then refers to that clip."""
+    clip's name or index; None: the first), ``map`` ("auto" or a map file) and
+    ``plant_feet`` (hold the feet where the source's rest). The request's timing then
+    refers to that clip."""
 
     path: str
     clip: str | None = None
     map: str = "auto"
+    plant_feet: bool = False
 
     def validate(self, timing: "Timing") -> None:
         if timing.animation not in ("0", "", None):

@@ -82,7 +82,10 @@ def with_motion(rig, motion, context: Context, every_clip: bool = False):
     context.note(f"skincli: retargeting {', '.join(c.name for c in clips)} from {source.name} "
                  f"onto {rig.name}: {len(found['map'])} joints mapped ({found['how']}), "
                  f"scale {found['scale']:.4g}, source unit {found['source']['unit']}")
-    return replace(rig, animations=[retargeting.clip(c) for c in clips], checked=True)
+    moved = [retargeting.clip(c, plant_feet=motion.plant_feet) for c in clips]
+    for remark in retargeting.notes:
+        context.note(f"skincli: note: {remark}")
+    return replace(rig, animations=moved, checked=True)
 
 
 # ---------------------------------------------------------------- which times

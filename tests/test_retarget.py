@@ -382,3 +382,44 @@ def test_a_z_up_source_stands_up_and_walks_forward(shared):
     source_hips = source.sample(clip.times, clip).translations[:, 0]
     travel = (source_hips - source_hips[0]) @ Z_UP.T * prepared.scale
     np.testing.assert_allclose(positions[:, hips] - positions[0, hips], travel, atol=1e-9)
+
+
+# ---------------------------------------------------------------- foot planting
+
+
+def resting_frames(source, clip, foot, up, size):
+    """(F,) where the source's ankle is within 5 % of its standing hip height of its
+    lowest and moves slower than 30 % of it per second: measured here, not by the solver."""
+    positions = source.sample(clip.times, clip).translations[:, foot]
+    heights = positions @ up
+    flat = positions - np.outer(heights, up)
+    speed = np.linalg.norm(np.gradient(flat, clip.times, axis=0), axis=1)
+    return (heights <= heights.min() + 0.05 * size) & (speed <= 0.3 * size)
+
+
+def test_planted_feet_stay_put_on_the_floor(shared):
+    """The CMU walk on the mannequin: while the source's foot rests, the mannequin's
+    ankle slides 13 to 23 cm in all without planting (the source's own, scaled, 11 to 13)
+    and under a centimetre with it, its sole on the floor within 5 mm."""
+    walk = skincli.load(shared / "fixtures" / "bvh" / "cmu_12_01_walk.bvh")
+    mannequin = skincli.load("mannequin")
+    clip = walk.clip(0)
+    prepared = prepare(walk, mannequin)
+    loose, planted = prepared.clip(clip), prepared.clip(clip, plant_feet=True)
+    size = standing_hip_height(walk.rest_pose().translations, joints(walk, MOCAP))
+    vertices = mannequin.deform(mannequin.sample(clip.times, planted))
+    for side, name in (("l", "LeftFoot"), ("r", "RightFoot")):
+        rest = resting_frames(walk, clip, walk.skeleton.names.index(name), np.eye(3)[1], size)
+        rest[1:] &= rest[:-1]  # pairs of resting frames
+        foot = mannequin.skeleton.names.index(f"foot_{side}")
+        travel = {}
+        for label, moved in (("loose", loose), ("planted", planted)):
+            ankle = mannequin.sample(clip.times, moved).translations[:, foot]
+            steps = np.linalg.norm(np.diff(ankle[:, [0, 2]], axis=0), axis=1)
+            travel[label] = steps[rest[1:]].sum()
+        assert travel["loose"] > 0.1 and travel["planted"] < 0.01, (side, travel)
+        sole = vertices[rest][:, :, 1].min(axis=1)
+        assert np.abs(sole).max() < 0.005, (side, sole.min(), sole.max())
+    legs = [mannequin.skeleton.names.index(f"{r}_{s}") for r in ("thigh", "shin", "foot") for s in "lr"]
+    others = [j for j in range(mannequin.skeleton.joint_count) if j not in legs]
+    np.testing.assert_array_equal(planted.rotations[:, others], loose.rotations[:, others])

@@ -63,6 +63,20 @@ def test_export_with_motion_plays_the_retargeted_clip(tmp_path, walk, capsys):
     np.testing.assert_allclose(np.load(out)["joints"], mannequin.sample(times, clip).translations, atol=1e-12)
 
 
+def test_plant_feet_reaches_the_solver(tmp_path, walk, capsys):
+    out = tmp_path / "planted.npz"
+    arguments = ["--motion", str(walk), "--frames", "150:152", "--fps", "key"]
+    assert run(capsys, "export", "mannequin", *arguments, "--plant-feet", "-o", str(out))[0] == 0
+    from skincli.retarget import prepare
+
+    mannequin = skincli.load("mannequin")
+    clip = prepare(skincli.load(walk), mannequin).clip(0, plant_feet=True)
+    times = np.load(out)["times"]
+    np.testing.assert_allclose(np.load(out)["joints"], mannequin.sample(times, clip).translations, atol=1e-12)
+    status, _, err = run(capsys, "render", "mannequin", "--plant-feet", "-o", str(tmp_path / "x.png"))
+    assert status == 2 and "go with --motion" in err
+
+
 def test_weights_and_compare_take_motion_too(tmp_path, walk, capsys):
     assert (
         run(

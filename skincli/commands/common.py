@@ -70,8 +70,8 @@ def clip_options(command):
 
 
 def motion_options(command):
-    """--motion SOURCE, --motion-clip NAME|INDEX, --map auto|FILE: another file's motion
-    retargeted onto RIG."""
+    """--motion SOURCE, --motion-clip NAME|INDEX, --map auto|FILE, --plant-feet: another
+    file's motion retargeted onto RIG."""
     return _decorate(command, [
         click.option("--motion", metavar="SOURCE", type=click.Path(dir_okay=True),
                      help="Play this file's motion on RIG, retargeted (a BVH, glTF, FBX or rig "
@@ -82,6 +82,10 @@ def motion_options(command):
                      help="How --motion's joints map onto RIG's: auto (by the naming schemes "
                      "and the hierarchy, the default) or a file of 'SOURCE_JOINT TARGET_JOINT' "
                      "lines."),
+        click.option("--plant-feet", is_flag=True,
+                     help="With --motion: where the source's foot rests, hold RIG's foot still on "
+                     "the floor (two-bone IK on the legs; the hips come down where a leg cannot "
+                     "reach)."),
     ])
 
 
@@ -146,17 +150,19 @@ def rig_source(params: dict) -> requests.RigSource:
 
 
 def motion_source(params: dict, path=None) -> requests.MotionSource | None:
-    """The MotionSource of --motion (or ``path``), --motion-clip and --map; None without.
+    """The MotionSource of --motion (or ``path``), --motion-clip, --map and --plant-feet;
+    None without.
     A --map of "auto" means auto even as a path (job lists resolve it like one)."""
     path = path or params.get("motion")
     if path is None:
-        if params.get("motion_clip") or params.get("joint_map"):
-            raise click.UsageError("--motion-clip and --map go with --motion")
+        if params.get("motion_clip") or params.get("joint_map") or params.get("plant_feet"):
+            raise click.UsageError("--motion-clip, --map and --plant-feet go with --motion")
         return None
     chosen = params.get("joint_map")
     if chosen is None or (Path(chosen).name == "auto" and not Path(chosen).exists()):
         chosen = "auto"
-    return requests.MotionSource(str(path), params.get("motion_clip"), str(chosen))
+    return requests.MotionSource(str(path), params.get("motion_clip"), str(chosen),
+                                 bool(params.get("plant_feet")))
 
 
 def timing(params: dict) -> requests.Timing:

@@ -17,12 +17,13 @@ def request_of(params: dict):
     """The RenderRequest of ``skincli render``'s parsed options."""
     from ..requests import RenderRequest, RigSource
 
-    rig, motion = rig_source(params), motion_source(params)
     if params.get("body"):
-        if motion is not None or params.get("rig") is None:
+        if params.get("motion") is not None or params.get("rig") is None:
             raise click.UsageError("--body plays RIG's motion on the mannequin: give RIG (a "
                                    "BVH, say) and no --motion")
         rig, motion = RigSource(BODY), motion_source(params, params["rig"])
+    else:
+        rig, motion = rig_source(params), motion_source(params)
     return RenderRequest(rig, timing(params), params["mode"], bool(params["show_skeleton"]),
                          skinning(params), look(params),
                          params.get("output") or default_output(params.get("rig"), ".mp4"),

@@ -33,6 +33,10 @@ from .solve import Solver, build_solver
 
 __all__ = ["retarget", "prepare", "Retargeting", "JointMap", "ROLES"]
 
+# The mesh's vertices this close to its soles (in standing hip heights) are the sole's
+# points that foot planting puts on the floor.
+SOLE_DEPTH = 0.02
+
 
 @dataclass
 class Side:
@@ -58,13 +62,16 @@ class Retargeting:
     solver: Solver
     notes: list[str] = field(default_factory=list)
 
-    def clip(self, clip: Clip | int | str = 0) -> Clip:
+    def clip(self, clip: Clip | int | str = 0, plant_feet: bool = False) -> Clip:
         """``clip`` of the source (a Clip, an index or a name) on the target's skeleton,
         keyed at the source clip's key times, interpolated linearly (or stepped where
-        the source steps everywhere)."""
+        the source steps everywhere); with ``plant_feet``, the feet held where the
+        source's rest (``feet``)."""
         clip = self.source.clip(clip)
         pose = self.source.sample(clip.times, clip)
         translations, rotations = self.solver.solve(pose.translations, pose.rotations)
+        if plant_feet:
+            translations, rotations = self._planted(clip, pose.translations, translations, rotations)
         target = self.target.skeleton
         scales = None
         if target.rest_scales is not None:
@@ -73,6 +80,55 @@ class Retargeting:
         interpolation = np.full((target.joint_count, 3), STEP if step else LINEAR, np.uint8)
         return Clip(clip.name, clip.times.copy(), translations, rotations, scales, clip.fps,
                     interpolation)
+
+    def _planted(self, clip, source_positions, translations, rotations):
+        from .feet import plant
+
+        legs = self.legs()
+        if not legs or self.solver.root is None:
+            self.notes.append("no legs to plant: thigh, shin and foot must follow each other")
+            return translations, rotations
+        unplanted = Clip(clip.name, clip.times, translations, rotations, fps=clip.fps)
+        aligned = self.scale * source_positions @ self.axes.T
+        return plant(self.target.skeleton, unplanted, legs, self.solver.root[1], aligned,
+                     self.sides[1].axes[:, 1], self.sides[1].size.hip_height)
+
+    def legs(self) -> list:
+        """The target's legs for foot planting (``feet.Leg``): thigh, shin and foot, each
+        the parent of the next, on both skeletons' maps."""
+        from .feet import Leg
+
+        roles, size = self.joint_map.target_roles, self.sides[1].size
+        parents = self.target.skeleton.parents
+        if size is None:
+            return []
+        up = self.sides[1].axes[:, 1]
+        legs = []
+        for side in "lr":
+            joints = [roles.get(f"{r}_{side}") for r in ("thigh", "shin", "foot")]
+            if None in joints or parents[joints[1]] != joints[0] or parents[joints[2]] != joints[1]:
+                continue
+            carriers = [joints[2]] + ([roles[f"toes_{side}"]] if f"toes_{side}" in roles else [])
+            soles, by = self._soles(carriers, up, size)
+            legs.append(Leg(*joints, self.joint_map.source_roles[f"foot_{side}"], soles, by))
+        return legs
+
+    def _soles(self, carriers: list[int], up, size, most: int = 400):
+        """Points of a foot's sole at rest and the joint carrying each: the mesh's vertices
+        within SOLE_DEPTH of its soles that the foot or toes move most; without a mesh,
+        the points of the soles under the ankle and the toes."""
+        rest = self.solver.rest_positions
+        mesh, skin = self.target.mesh, self.target.skin
+        if mesh is not None and skin is not None:
+            vertices = self.target.deform(self.target.rest_pose())
+            strongest = skin.joints[np.take_along_axis(skin.indices, np.argmax(skin.weights, axis=1)[:, None],
+                                                       axis=1)[:, 0]]
+            near = (vertices @ up - size.sole < SOLE_DEPTH * size.hip_height) & np.isin(strongest, carriers)
+            chosen = np.flatnonzero(near)[::max(1, int(np.count_nonzero(near)) // most + 1)]
+            if len(chosen):
+                return vertices[chosen], strongest[chosen].astype(np.int64)
+        points = np.array([rest[j] - (rest[j] @ up - size.sole) * up for j in carriers])
+        return points, np.array(carriers, np.int64)
 
     def report(self) -> dict:
         """The map, the unmapped joints on both sides, the axes, sizes, units and scale."""

@@ -16,9 +16,10 @@ rotation: G_j = C_j ⊗ R_j. Two kinds of joints:
   shortest swing that is left (none on a rigid source bone). The roll is the source's,
   continuous in time, so nothing flips where a direction alone would leave it open.
 - Joints set by rotation alone (hips, head, clavicles, hands, feet, toes, extra pairs):
-  C = C0 ⊗ Rc, where Rc keeps what the rest poses share: the pelvis frame for the hips,
-  the heading of the foot for feet (a foot flat in one rest pose lands flat, wherever
-  each skeleton puts its ankle), none for head and clavicles, the parent's for the rest.
+  C = C0 ⊗ Rc, where Rc keeps what the rest poses share: the pelvis frame for the hips;
+  for feet the shin's Rc (a foot keeps its rest relation to the shin, wherever each
+  skeleton puts its ankle), then the turn about up that matches the feet's headings;
+  none for head and clavicles; the parent's for the rest.
 
 Unmapped target joints keep their rest rotation relative to their parent; every joint
 keeps its rest translation but the hips, which go where the source's go, turned onto the
@@ -268,8 +269,9 @@ def build_solver(source, source_rest, target, target_rest, joint_map, axes, scal
     for role, (_, t) in pairs.items():
         kind = CORRECTIONS.get(role.rsplit("_", 1)[0] if role[-2:] in ("_l", "_r") else role)
         if kind is not None:
+            parent = _inherited(target.parents, own)[target.parents[t]] if target.parents[t] >= 0 else None
             own[t] = _correction(kind, role, source_roles, target_roles, aligned, target_positions,
-                                 axes[:, 1])
+                                 axes[:, 1], parent)
     corrections = _inherited(target.parents, own)
     rest_targets = np.array([t for _, t in pairs.values()], np.int64)
     rest_sources = np.array([s for s, _ in pairs.values()], np.int64)
@@ -301,9 +303,10 @@ def _rotation_pairs(target, joint_map, chains) -> dict:
     return pairs
 
 
-def _correction(kind, role, source_roles, target_roles, aligned, target_positions, up):
+def _correction(kind, role, source_roles, target_roles, aligned, target_positions, up, parent=None):
     """Rc of a joint set by rotation: "frame" (the hips: the frame of the thigh roots'
-    line and the spine), "heading" (a foot: its turn about up), "none"."""
+    line and the spine); "heading" (a foot: its parent's, the shin's, then the turn about
+    up that brings the feet's headings together); "none"."""
     if kind == "frame":
         frames = [_frame(positions, roles) for positions, roles in
                   ((target_positions, target_roles), (aligned, source_roles))]
@@ -312,11 +315,17 @@ def _correction(kind, role, source_roles, target_roles, aligned, target_position
         return quat.from_matrix(frames[1] @ frames[0].T)
     side = role[-1]
     toes, foot = f"toes_{side}", f"foot_{side}"
-    if kind == "heading" and toes in target_roles:
-        flat = [positions[roles[toes]] - positions[roles[foot]] for positions, roles in
-                ((target_positions, target_roles), (aligned, source_roles))]
+    if kind == "heading":
+        # A foot keeps its rest relation to the shin, as a hand to the forearm: CMU's rest
+        # splays the legs 20 degrees with the feet flat, and its ankles hold that relation
+        # while it walks on vertical shins, its feet flat on the floor.
+        shin = quat.identity() if parent is None else parent
+        if toes not in target_roles:
+            return shin
+        target_foot = target_positions[target_roles[toes]] - target_positions[target_roles[foot]]
+        flat = [quat.rotate(shin, target_foot), aligned[source_roles[toes]] - aligned[source_roles[foot]]]
         flat = [v - (v @ up) * up for v in flat]
-        return swing(flat[0], flat[1])
+        return quat.multiply(swing(flat[0], flat[1]), shin)
     return quat.identity()
 
 
