@@ -1,4 +1,5 @@
-"""The command line: ``skincli inspect|render|weights|export|compare|sheet|plot|batch|annotations``.
+"""The command line: ``skincli inspect|render|weights|export|compare|retarget|sheet|plot|batch|
+annotations``.
 
 Each command lives in ``skincli/commands/<name>.py`` and imports its heavy
 dependencies (pyrender, trimesh, numba) inside the command, so ``skincli --help``
@@ -23,6 +24,7 @@ COMMANDS = {
     "weights": "weights",
     "export": "export",
     "compare": "compare",
+    "retarget": "retarget",
     "sheet": "sheet",
     "plot": "plot",
     "batch": "batch",

@@ -83,6 +83,31 @@ class RigSource:
 
 
 @dataclass(frozen=True)
+class MotionSource:
+    """Motion from another file, retargeted onto the request's rig (``skincli.retarget``):
+    ``path`` (a BVH, glTF, FBX or native rig, or a bundled rig's name), ``clip`` (its
+    clip's name or index; None: the first), ``map`` ("auto" or a map file) and
+    ``plant_feet`` (hold the feet where the source's rest). The request's timing then
+    refers to that clip."""
+
+    path: str
+    clip: str | None = None
+    map: str = "auto"
+    plant_feet: bool = False
+
+    def paths(self) -> list[Path]:
+        """The motion's file and a map file, for hashing a job's inputs."""
+        from .load import rig_path
+
+        return [rig_path(self.path)] + ([Path(self.map)] if self.map != "auto" else [])
+
+    def validate(self, timing: "Timing") -> None:
+        if timing.animation not in ("0", "", None):
+            raise RequestError("--animation", "with --motion the clip is the motion's: name it "
+                               "with --motion-clip")
+
+
+@dataclass(frozen=True)
 class Timing:
     """Which clip and which of its times: ``animation`` (name or index), ``frames`` (a
     spec in the clip's key frames, ``timeline.parse_frames``; None: the whole clip),
@@ -241,9 +266,11 @@ class RenderRequest:
     annotations: Annotations = field(default_factory=Annotations)
     variation: Variation = field(default_factory=Variation)
     encoding: Encoding = field(default_factory=Encoding)
+    motion: MotionSource | None = None
 
     def validate(self) -> "RenderRequest":
         _choice("--mode", self.mode, MODES)
+        _motion(self)
         _validate_parts(self)
         _jobs(self.jobs)
         self.annotations.validate()
@@ -270,8 +297,10 @@ class WeightsRequest:
     annotations: Annotations = field(default_factory=Annotations)
     variation: Variation = field(default_factory=Variation)
     encoding: Encoding = field(default_factory=Encoding)
+    motion: MotionSource | None = None
 
     def validate(self) -> "WeightsRequest":
+        _motion(self)
         _choice("view", self.view, WEIGHT_VIEWS)
         if (self.view == "bone") != (self.bone is not None):
             raise RequestError("--bone", "give a bone exactly for the one-bone view")
@@ -302,8 +331,10 @@ class CompareRequest:
     annotations: Annotations = field(default_factory=Annotations)
     variation: Variation = field(default_factory=Variation)
     encoding: Encoding = field(default_factory=Encoding)
+    motion: MotionSource | None = None
 
     def validate(self) -> "CompareRequest":
+        _motion(self)
         if not self.methods or len(set(self.methods)) != len(self.methods):
             raise RequestError("--methods", "give each method once")
         for method in self.methods:
@@ -409,8 +440,10 @@ class ExportRequest:
     skinning: Skinning = field(default_factory=Skinning)
     output: str = "cat.npz"
     jobs: int | str = "auto"
+    motion: MotionSource | None = None
 
     def validate(self) -> "ExportRequest":
+        _motion(self)
         if self.times is not None and self.timing.frames is not None:
             raise RequestError("--times", "give --times or --frames, not both")
         if self.times is not None and not self.times:
@@ -418,6 +451,25 @@ class ExportRequest:
         self.timing.validate()
         self.skinning.validate()
         _jobs(self.jobs)
+        return self
+
+
+RETARGET_FORMATS = (".glb", ".anim", ".bvh")
+
+
+@dataclass(frozen=True)
+class RetargetRequest:
+    """``skincli retarget``: the rig playing ``motion``'s clips (its one clip where
+    ``motion.clip`` names it), written to ``output``: .glb (the whole rig with the new
+    clips), .anim (the clips as native text) or .bvh (the skeleton and one clip)."""
+
+    rig: RigSource
+    motion: MotionSource
+    output: str
+
+    def validate(self) -> "RetargetRequest":
+        if Path(self.output).suffix.lower() not in RETARGET_FORMATS:
+            raise RequestError("--output", f"{self.output!r}: give a {', '.join(RETARGET_FORMATS)} file")
         return self
 
 
@@ -436,6 +488,11 @@ def _methods(methods) -> None:
         raise RequestError("--methods", "give each method once")
     for method in methods:
         _choice("--methods", method, SKINNING)
+
+
+def _motion(request) -> None:
+    if request.motion is not None:
+        request.motion.validate(request.timing)
 
 
 def _choice(option: str, value, choices) -> None:
@@ -556,9 +613,9 @@ def parse_list(text, choices, name: str) -> tuple[str, ...]:
     return items
 
 
-__all__ = ["RigSource", "Timing", "Look", "Skinning", "Annotations", "Variation", "Jitter",
+__all__ = ["RigSource", "MotionSource", "Timing", "Look", "Skinning", "Annotations", "Variation", "Jitter",
            "validate_look", "RenderRequest", "WeightsRequest",
-           "CompareRequest", "ExportRequest", "SheetRequest", "PlotRequest", "Encoding",
+           "CompareRequest", "ExportRequest", "RetargetRequest", "SheetRequest", "PlotRequest", "Encoding",
            "RequestError", "REQUESTS", "replace", "parse_size", "parse_color", "parse_antialias",
            "parse_fps", "parse_jobs", "parse_hud_text", "parse_grid", "parse_frame_range",
            "parse_list", "parse_include", "parse_jitter"]

@@ -56,10 +56,10 @@ def check_jobs(jobs: list[Job], parse_row, hasher: Hasher, strict: bool, base: P
 
 
 def _check_on_rig(jobs: list[Job], strict: bool) -> None:
-    from ..run import Context, load_rig
+    from ..run import Context, request_rig
 
     try:
-        rig = load_rig(jobs[0].request.rig, Context(quiet=True, strict=strict))
+        rig = request_rig(jobs[0].request, Context(quiet=True, strict=strict))
     except SkincliError as error:
         for job in jobs:
             job.error = str(error)

@@ -89,11 +89,12 @@ class Hasher:
 
 def describe(job: Job, hasher: Hasher) -> None:
     """Fill a parsed job's rig paths, inputs, key and rig key."""
-    job.rig_paths = [str(p) for p in job.request.rig.paths()]
+    motion = getattr(job.request, "motion", None)  # what --motion retargets onto the rig
+    job.rig_paths = [str(p) for p in job.request.rig.paths() + (motion.paths() if motion else [])]
     job.inputs = hasher.inputs(job.rig_paths)
     inputs = json.dumps(job.inputs, sort_keys=True)
     job.key = hash_text(job.row_key + inputs)
-    job.rig_key = hash_text(repr(job.request.rig) + inputs)
+    job.rig_key = hash_text(repr(job.request.rig) + repr(motion) + inputs)
 
 
 def missing_inputs(job: Job) -> list[str]:

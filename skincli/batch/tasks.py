@@ -137,12 +137,13 @@ def _context(spec: TaskSpec):
 
 
 def _rig(spec: TaskSpec):
-    """The job's rig, loaded once per worker (and kept for its other parts)."""
-    from ..run import load_rig
+    """The job's rig (with its --motion retargeted onto it), loaded once per worker (and
+    kept for its other parts)."""
+    from ..run import request_rig
 
     rig = _RIGS.get(spec.rig_key)
     if rig is None:
-        rig = _RIGS.put(spec.rig_key, load_rig(spec.request.rig, _context(spec)))
+        rig = _RIGS.put(spec.rig_key, request_rig(spec.request, _context(spec)))
     return rig
 
 

@@ -13,8 +13,8 @@ from __future__ import annotations
 import click
 
 from .common import (annotations, clip_options, dataset_options, default_output, encoding, look,
-                     look_options, max_influences_option, rig_options, rig_source, run_request,
-                     timing, variation, video_options)
+                     look_options, max_influences_option, motion_options, motion_source,
+                     rig_options, rig_source, run_request, timing, variation, video_options)
 
 
 def _parse_methods(ctx, param, value):
@@ -38,7 +38,7 @@ def request_of(params: dict):
                           bool(params["show_skeleton"]), params.get("max_influences"), look(params),
                           params.get("output") or default_output(params.get("rig"), "-compare.mp4"),
                           annotations(params), variation(params),
-                          encoding(params))
+                          encoding(params), motion_source(params))
 
 
 @click.command("compare")
@@ -46,6 +46,7 @@ def request_of(params: dict):
 @click.option("--methods", default="lbs,dqs,cor", show_default=True, callback=_parse_methods,
               metavar="M,M,...", help="Skinning methods, one panel each, left to right.")
 @clip_options
+@motion_options
 @click.option("--mode", type=click.Choice(["skin", "distortion"]), default="skin",
               show_default=True, help="skin: the shaded mesh; distortion: the change of "
               "surface area against the rest pose (blue shrinks, red grows).")

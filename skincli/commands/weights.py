@@ -12,8 +12,8 @@ from __future__ import annotations
 import click
 
 from .common import (annotations, clip_options, dataset_options, default_output, encoding, look,
-                     look_options, rig_options, rig_source, run_request, skinning,
-                     skinning_options, timing, variation, video_options)
+                     look_options, motion_options, motion_source, rig_options, rig_source,
+                     run_request, skinning, skinning_options, timing, variation, video_options)
 
 
 def request_of(params: dict):
@@ -33,7 +33,7 @@ def request_of(params: dict):
     return WeightsRequest(rig_source(params), view, params.get("bone"), params.get("show_skeleton"),
                           bool(params.get("flat")), timing(params), skinning(params), look(params),
                           output, annotations(params), variation(params),
-                          encoding(params))
+                          encoding(params), motion_source(params))
 
 
 @click.command("weights")
@@ -47,6 +47,7 @@ def request_of(params: dict):
               "colour. (By default surfaces turned away from the camera darken a little so "
               "the shape reads; those facing it keep their exact colour.)")
 @clip_options
+@motion_options
 @skinning_options
 @look_options
 @dataset_options
