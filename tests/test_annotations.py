@@ -344,3 +344,41 @@ def test_the_annotations_sheet_shows_four_panels(tmp_path, cat_frame):
     assert sheet.shape[1] == 4 * width and sheet.shape[0] > height
     np.testing.assert_array_equal(sheet[-height:, :width], image)  # the picture itself, first
     assert main(["annotations", str(tmp_path), "-o", str(tmp_path / "x.png")]) != 0
+
+
+@pytest.mark.slow
+def test_a_batch_of_annotated_jobs_writes_the_files_of_single_runs(tmp_path):
+    """Four jobs (annotations and seeds as columns; a 40-frame one that batch would
+    otherwise split into parts) give the bytes `skincli render`/`weights` give alone."""
+    from tests.batch_helpers import video_frames, write_jsonl
+
+    jobs = {
+        "still": ("render", {"frames": "3", "annotations": "still/ann", "seed": "1"}, "still/f.png"),
+        "walk": ("render", {"frames": "0:40", "fps": "24", "annotations": "walk/ann", "seed": "2",
+                            "annotations-include": "normals"}, "walk/v.mp4"),
+        "weights": ("weights", {"dominant": "true", "annotations": "weights/ann"}, "weights/w.png"),
+        "seeded": ("render", {"frames": "0:40", "fps": "24", "seed": "3"}, "seeded/frames/"),
+    }
+    rows = {name: (CAT, {"command": command, "output": output, **columns})
+            for name, (command, columns, output) in jobs.items()}
+    job_list = write_jsonl(tmp_path / "jobs.jsonl", rows)
+    batch, alone = tmp_path / "batch", tmp_path / "alone"
+    assert main(["batch", str(job_list), "-o", str(batch), "-D", "size=64x48", "--quiet"]) == 0
+    for command, columns, output in jobs.values():
+        arguments = [f"--{key}" if value == "true" else f"--{key}={value}"
+                     for key, value in columns.items() if key != "annotations"]
+        if "annotations" in columns:
+            arguments.append(f"--annotations={alone / columns['annotations']}")
+        target = str(alone / output) + ("/" if output.endswith("/") else "")
+        assert main(["-q", command, str(CAT), "--size", "64x48", *arguments, "-o", target]) == 0
+    for name in jobs:
+        files = sorted(p.relative_to(alone) for p in (alone / name).rglob("*") if p.is_file())
+        assert files and files == sorted(p.relative_to(batch) for p in (batch / name).rglob("*")
+                                         if p.is_file()), name
+        for file in files:
+            if file.suffix == ".mp4":
+                np.testing.assert_array_equal(video_frames(batch / file), video_frames(alone / file))
+            else:
+                assert (batch / file).read_bytes() == (alone / file).read_bytes(), str(file)
+    walk = json.loads((batch / "walk" / "ann" / "camera.json").read_text())
+    assert walk["frames"] == 41 and walk["variation"]["seed"] == 2

@@ -9,6 +9,7 @@ default task timeouts). The checks, in order:
 1. the options: ``parse_row(command, columns, defaulted, base, output)`` is the
    command's own parser (``skincli.commands.batch``), returning the request or raising
    SkincliError;
+   (an ``annotations`` folder, like ``output``, is taken from OUTDIR);
 2. the input files exist;
 3. the rig loads, and under ``--strict`` has no warning: each distinct rig (same files,
    same bytes) is read once, then dropped (reading is what a worker does anyway: the
@@ -37,6 +38,8 @@ def check_jobs(jobs: list[Job], parse_row, hasher: Hasher, strict: bool, base: P
             continue
         columns = {k: v for k, v in job.fields.items() if k not in OWN_COLUMNS}
         target = str(outdir / job.output) + ("/" if job.output.endswith("/") else "")
+        if str(columns.get("annotations") or "").strip():  # an output: under OUTDIR too
+            columns["annotations"] = str(outdir / str(columns["annotations"]).strip())
         try:
             job.request = parse_row(job.command, columns, job.defaulted, base, target)
         except SkincliError as error:

@@ -9,7 +9,8 @@ Contract:
   the client's (``TaskSpec.version``, ``TaskSpec.backend``): a mismatch is a SkincliError
   with code BATCH_WORKER naming this host.
 - ``plan_task``: a render or weights job's rig loaded and camera fitted to the whole clip,
-  once; a job of at most one part's frames is rendered and written right there.
+  once (with ``--seed``, the look drawn as one run draws it); a job of at most one part's
+  frames, or with ``--annotations``, is rendered and written right there.
 - ``part_task``: frames start:stop into the job's parts folder (``part_path``), written
   whole by ``write_part``; a part that exists is not rendered again, and a part whose
   folder is gone (its job was assembled or failed meanwhile) writes nothing.
@@ -157,17 +158,43 @@ def plan_task(spec: TaskSpec, part_frames: int) -> PlanResult:
     request = spec.request.validate()
     check_output(request.output)
     rig = _rig(spec)
-    setup = SETUPS[type(request)](request, rig, _context(spec))
+    look, drawn = request.variation.applied(request.look)  # --seed: the same draw as one run
+    setup = SETUPS[type(request)](request, rig, _context(spec), look)
     count = len(setup.times.times)
-    whole = len(frame_parts(count, setup.poser.chunk, frames=part_frames)) <= 1
-    plan = setup.plan(request.look, keep=whole)
+    annotated = request.annotations.folder is not None
+    whole = annotated or len(frame_parts(count, setup.poser.chunk, frames=part_frames)) <= 1
+    plan = setup.plan(look, keep=whole)
     warnings = [f"{f.line()} [{f.code}]" for f in rig.findings if f.severity == "warning"]
     result = PlanResult(count, float(setup.times.rate), plan, request.output, warnings,
                         setup.poser.chunk)
-    if whole:
+    if annotated:
+        result.outputs = encode_annotated(setup, plan, drawn, spec, result.fps, count)
+    elif whole:
         result.outputs = encode(render_frames(setup.poser, plan), spec, result.fps, count)
-        result.plan = None
+    result.plan = None if whole else plan
     return result
+
+
+def encode_annotated(setup, plan, drawn, spec: TaskSpec, fps: float, count: int) -> dict:
+    """A job with ``--annotations`` rendered whole here (its records stay in one process)
+    and written as ``skincli render`` writes it: the pictures and, beside them, the
+    annotations folder; -> the outputs' checksums, the annotations' included."""
+    from ..render import render_annotated
+    from ..run import annotation_writer, check_annotations
+
+    request = spec.request
+    check_annotations(request.annotations)
+    writer = annotation_writer(request.annotations, setup.poser, plan, request.output, fps, drawn)
+
+    def pictures():
+        for image, record in render_annotated(setup.poser, plan, writer.annotator):
+            writer.write(record)
+            yield image
+
+    with writer:
+        outputs = encode(pictures(), spec, fps, count)
+    files = sorted(p for p in writer.folder.rglob("*") if p.is_file())
+    return {**outputs, **checksums(files, Path(spec.outdir))}
 
 
 def part_path(parts: str, part: tuple[int, int]) -> Path:
