@@ -132,6 +132,15 @@ def _sample_channel(values, modes, index, u, span, tangents, is_rotation):
     return result
 
 
+def clip_intervals(clip: Clip, times, loop: bool):
+    """For each time (scalar or (T,), as (T,)): the key before it, the fraction u of the
+    way to the next key and that interval's length in seconds (0 at the last key)."""
+    wrapped = wrap_times(np.atleast_1d(times), clip.start, clip.duration, loop)
+    index, u = key_interval(clip.times, wrapped)
+    span = clip.times[np.minimum(index + 1, clip.frame_count - 1)] - clip.times[index]
+    return index, u, span
+
+
 def sample_clip(clip: Clip, times, interpolation: str | None = None, loop: bool = False):
     """Local joint transforms of ``clip`` at ``times`` seconds.
 
@@ -141,10 +150,7 @@ def sample_clip(clip: Clip, times, interpolation: str | None = None, loop: bool 
     in front.
     """
     scalar = np.ndim(times) == 0
-    wrapped = wrap_times(np.atleast_1d(times), clip.start, clip.duration, loop)
-    index, u = key_interval(clip.times, wrapped)
-    last = clip.frame_count - 1
-    span = clip.times[np.minimum(index + 1, last)] - clip.times[index]
+    index, u, span = clip_intervals(clip, times, loop)
     modes = clip.interpolation
     if interpolation is not None:
         forced = INTERPOLATION_NAMES[interpolation]
@@ -175,10 +181,7 @@ def sample_morph_weights(clip: Clip | None, times, defaults: np.ndarray,
     defaults = np.asarray(defaults, dtype=np.float64)
     if clip is None or clip.morph_weights is None:
         return np.broadcast_to(defaults, np.shape(times) + defaults.shape).copy()
-    wrapped = wrap_times(np.atleast_1d(times), clip.start, clip.duration, loop)
-    index, u = key_interval(clip.times, wrapped)
-    last = clip.frame_count - 1
-    span = clip.times[np.minimum(index + 1, last)] - clip.times[index]
+    index, u, span = clip_intervals(clip, times, loop)
     modes = clip.morph_interpolation
     if interpolation is not None:
         modes = np.full_like(modes, INTERPOLATION_NAMES[interpolation])

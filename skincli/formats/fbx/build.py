@@ -232,23 +232,14 @@ def _group(material: MaterialRecord | None, textures: dict, file: str,
 
 def _decode_image(encoded: bytes, findings: Findings, place: str) -> np.ndarray | None:
     """(H, W, 3|4) uint8, top row first; None with a warning when it cannot be decoded."""
-    import imageio.v3 as iio
+    from ..images import decode_image
 
     try:
-        pixels = np.asarray(iio.imread(encoded))
+        return decode_image(encoded)
     except Exception as error:  # imageio raises many kinds for a bad image
         findings.warn("IMAGE_UNREADABLE", f"texture not drawn: cannot decode the image "
                       f"({type(error).__name__})", place)
         return None
-    if pixels.dtype == np.uint16:
-        pixels = (pixels >> 8).astype(np.uint8)
-    elif pixels.dtype != np.uint8:
-        pixels = np.clip(np.asarray(pixels, float) * 255.0 + 0.5, 0, 255).astype(np.uint8)
-    if pixels.ndim == 2:
-        pixels = pixels[..., None]
-    if pixels.shape[-1] in (1, 2):
-        pixels = np.concatenate([np.repeat(pixels[..., :1], 3, -1), pixels[..., 1:]], -1)
-    return np.ascontiguousarray(pixels[..., :4])
 
 
 # ---------------------------------------------------------------- morph targets

@@ -16,6 +16,7 @@ import numpy as np
 from ...errors import SkincliError
 from ...model import MeshGroup
 from .document import _Document
+from ..images import decode_image
 
 
 def _material_group(doc: _Document, primitive: dict, where: str, textures: dict) -> MeshGroup:
@@ -57,27 +58,10 @@ def _texture(doc: _Document, index: int) -> np.ndarray | None:
             encoded = data[offset: offset + length]
         else:
             encoded = doc.read_uri(doc.field(image, "uri", "string", place), place)
-        return _decode_image(encoded)
+        return decode_image(encoded)
     except SkincliError as error:
         doc.findings.warn("IMAGE_UNREADABLE", f"texture not drawn: {error.finding.message}", place)
     except Exception as error:  # imageio raises many kinds for a bad image
         doc.findings.warn("IMAGE_UNREADABLE", f"texture not drawn: cannot decode the image "
                           f"({type(error).__name__})", place)
     return None
-
-
-def _decode_image(encoded: bytes) -> np.ndarray:
-    """PNG, JPEG, ... bytes -> (H, W, 3|4) uint8, top row first."""
-    import imageio.v3 as iio
-
-    pixels = np.asarray(iio.imread(encoded))
-    if pixels.dtype == np.uint16:
-        pixels = (pixels >> 8).astype(np.uint8)
-    elif pixels.dtype != np.uint8:
-        pixels = np.clip(np.asarray(pixels, float) * 255.0 + 0.5, 0, 255).astype(np.uint8)
-    if pixels.ndim == 2:
-        pixels = pixels[..., None]
-    if pixels.shape[-1] in (1, 2):  # grey (+ alpha) -> RGB(A)
-        grey = np.repeat(pixels[..., :1], 3, axis=-1)
-        pixels = np.concatenate([grey, pixels[..., 1:]], axis=-1)
-    return np.ascontiguousarray(pixels[..., :4])
