@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import re
+import shlex
 import shutil
 from pathlib import Path
 from urllib.parse import unquote, urlparse
@@ -28,7 +29,8 @@ JOBS = {
 TILES = """JSON.stringify([...document.querySelectorAll('.tile')].map(tile => {
   const image = tile.querySelector('img');
   return {name: tile.querySelector('.name').textContent, href: tile.href || null,
-          state: tile.className, reason: (tile.querySelector('.reason') || {}).textContent || null,
+          state: tile.className, command: tile.querySelector('.command').textContent,
+          reason: (tile.querySelector('.reason') || {}).textContent || null,
           complete: image.complete, width: image.naturalWidth, src: image.src};
 }))"""
 
@@ -83,6 +85,10 @@ def test_every_tile_shows_its_picture_and_links_to_its_output(gallery, browser):
     for tile in tiles:
         assert tile["complete"] and tile["width"] > 0, tile  # its image loaded
         job = jobs[tile["name"]]
+        words = shlex.split(tile["command"])  # the row as the command line it stands for
+        assert tile["command"] == job["command_line"] and words[:2] == ["skincli", job["command"]]
+        assert words[-2:] == ["-o", job["output"]] and all(f"--{k}" in words for k in JOBS[job["name"]][1]
+                                                          if k not in ("command", "output"))
         if job["state"] == "failed":
             assert tile["href"] is None and tile["reason"] == job["error"]
             assert "dance" in tile["reason"] and tile["reason"].startswith("line ")

@@ -4,9 +4,10 @@ Contract: ``write_gallery(outdir, report)`` writes one self-contained page (inli
 no script, nothing from the network) with one tile per job of the report: its poster
 (the small PNG ``tasks.encode`` wrote of its middle frame, beside the page in
 ``.skincli-posters/``; a drawn placeholder for exports and jobs without one), its name,
-command, state and time, and a link to its output (its first file: a video, a picture,
-the first frame of a folder of frames, an export). Failed jobs show their one-line
-reason and link nowhere. Written atomically, after every run, an interrupted one too.
+command, state and time, the row as a command line (``report.command_line``), and a link
+to its output (its first file: a video, a picture, the first frame of a folder of
+frames, an export). Failed jobs show their one-line reason and link nowhere. Written
+atomically, after every run, an interrupted one too.
 """
 
 from __future__ import annotations
@@ -32,6 +33,8 @@ a.tile:hover { box-shadow: 0 2px 8px rgba(0,0,0,.3); }
             background: #ddd; border-radius: 3px; }
 .name { font-weight: 600; margin-top: 6px; overflow-wrap: anywhere; }
 .meta { color: #666; font-size: 12px; }
+.command { display: block; color: #456; font-size: 11px; margin-top: 4px;
+           overflow-wrap: anywhere; }
 .reason { color: #a11; font-size: 12px; margin-top: 4px; overflow-wrap: anywhere; }
 .done, .skipped { border-top-color: #3a7; }
 .failed { border-top-color: #c33; }
@@ -68,7 +71,8 @@ def _tile(outdir: Path, job: dict) -> str:
     body = (f"<img src=\"{html.escape(image)}\" alt=\"{html.escape(job['name'])}\" loading=\"lazy\">"
             f"<div class=\"name\">{html.escape(job['name'])}</div>"
             f"<div class=\"meta\">{html.escape(job['command'])} · {html.escape(state)}"
-            f"{frames}{seconds}</div>")
+            f"{frames}{seconds}</div>"
+            f"<code class=\"command\">{html.escape(job.get('command_line') or '')}</code>")
     if job["error"]:
         body += f"<div class=\"reason\">{html.escape(job['error'].splitlines()[0])}</div>"
     kind = state.replace(" ", "-")

@@ -22,6 +22,7 @@ from pathlib import Path
 
 from ..files import atomic_write_text
 from ..progress import clock
+from .joblist import OWN_COLUMNS
 from .manifest import now_text
 
 REPORT = "report.json"
@@ -80,13 +81,34 @@ def make_report(batch, engine: dict, stopped: str | None) -> dict:
 def _job(run) -> dict:
     job = run.job
     failed = [a for a in run.attempts if a["status"] != "done"]
-    return {"name": job.name, "place": job.place, "command": job.command, "state": run.state,
+    return {"name": job.name, "place": job.place, "command": job.command,
+            "command_line": command_line(job), "state": run.state,
             "output": job.output, "frames": run.count, "frames_rendered": run.frames,
             "seconds": None if run.seconds is None else round(run.seconds, 3),
             "retried": len(failed), "attempts": run.attempts,
             "hosts": sorted({a["host"] for a in run.attempts if a["host"]}),
             "error": run.error, "warnings": run.warnings, "outputs": sorted(run.outputs),
             "poster": run.poster}
+
+
+def command_line(job) -> str:
+    """The row as the `skincli` command it stands for (defaults included; paths as the
+    job list wrote them, the output as under OUTDIR), to read, not to run."""
+    import shlex
+
+    words = ["skincli", job.command]
+    fields = job.fields
+    if fields.get("rig") not in (None, ""):
+        words.append(str(fields["rig"]))
+    for key, value in fields.items():
+        if key in OWN_COLUMNS or key == "rig" or value in (None, ""):
+            continue
+        text = str(value).strip().lower()
+        if text in ("true", "yes", "on"):  # a flag column
+            words.append(f"--{key}")
+        elif text not in ("false", "no", "off"):
+            words += [f"--{key}", str(value)]
+    return shlex.join(words + ["-o", job.output])
 
 
 def write_report(outdir: Path, report: dict) -> None:
