@@ -366,8 +366,10 @@ class SheetRequest:
     skinning: Skinning = field(default_factory=Skinning)
     look: Look = field(default_factory=Look)
     output: str = "cat-sheet.png"
+    motion: MotionSource | None = None
 
     def validate(self) -> "SheetRequest":
+        _motion(self)
         _choice("--mode", self.mode, SHEET_MODES)
         if self.methods:
             _methods(self.methods)

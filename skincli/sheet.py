@@ -21,7 +21,7 @@ import numpy as np
 
 from .frames import Poser
 from .requests import RenderRequest, RequestError, SheetRequest, Skinning
-from .run import (METHOD_LABELS, Context, check_output, load_rig, posing_of, render_setup,
+from .run import (METHOD_LABELS, Context, check_output, posing_of, render_setup, request_rig,
                   requested_times, with_burnin)
 from .write import open_writer
 
@@ -36,7 +36,7 @@ def sheet(request: SheetRequest, context: Context | None = None) -> None:
     context = context or Context()
     request.validate()
     check_output(request.output)
-    rig = load_rig(request.rig, context)
+    rig = request_rig(request, context)
     timing, times, columns = sheet_times(rig, request)
     size = request.look.size
     look = replace(request.look, size=(size[0], size[1] - label_height(size[1])))

@@ -127,3 +127,22 @@ def test_bad_sheets_are_usage_errors(tmp_path, capsys, monkeypatch, args, option
     status, err = run(capsys, "sheet", *LOOK, *args)
     assert status == 2 and option in err, err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_sheet_of_retargeted_motion_shows_what_render_draws(tmp_path, capsys):
+    """--motion on a sheet: the mannequin's cells are render's frames of the same motion."""
+    from tests.conftest import SHARED
+
+    walk = SHARED / "fixtures" / "bvh" / "cmu_12_01_walk.bvh"
+    if not walk.is_file():
+        pytest.skip("../shared/fixtures/bvh/cmu_12_01_walk.bvh is not there")
+    frames = "100,200,300,400"
+    assert run(capsys, "sheet", "mannequin", "--motion", walk, "--frames", frames, "--grid", "4x1",
+               *LOOK, "-o", tmp_path / "sheet.png")[0] == 0
+    assert run(capsys, "render", "mannequin", "--motion", walk, "--frames", frames, "--size",
+               f"{PICTURE[0]}x{PICTURE[1]}", "--backend", "osmesa", "-o", tmp_path / "seq/%d.png")[0] == 0
+    sheet = read_png(tmp_path / "sheet.png")
+    singles = [read_png(tmp_path / f"seq/{k}.png") for k in range(4)]
+    assert len({s.tobytes() for s in singles}) == 4  # the motion moves the mannequin
+    for k in range(4):
+        assert_cell_is(cell(sheet, 0, k), singles[k])

@@ -7,8 +7,9 @@ from __future__ import annotations
 import click
 
 from .. import requests
-from .common import (_parsing, clip_options, default_output, look, look_options, rig_options,
-                     rig_source, run_request, skinning, skinning_options, timing)
+from .common import (_parsing, clip_options, default_output, look, look_options, motion_options,
+                     motion_source, rig_options, rig_source, run_request, skinning,
+                     skinning_options, timing)
 
 
 def request_of(params: dict):
@@ -17,7 +18,8 @@ def request_of(params: dict):
                                  params.get("grid") or (None, None), params.get("methods") or (),
                                  params.get("mode", "skin"), bool(params.get("show_skeleton")),
                                  skinning(params), look(params),
-                                 params.get("output") or default_output(params.get("rig"), "-sheet.png"))
+                                 params.get("output") or default_output(params.get("rig"), "-sheet.png"),
+                                 motion_source(params))
 
 
 def _methods(text: str):
@@ -27,6 +29,7 @@ def _methods(text: str):
 @click.command("sheet")
 @rig_options
 @clip_options
+@motion_options
 @click.option("--grid", metavar="COLSxROWS", callback=_parsing(requests.parse_grid),
               help="Cells across and down, or COLS alone. Default: 4 across, and the rows the "
               "frames need (2 when they are chosen for you); with --methods one row per method.")
@@ -56,6 +59,7 @@ def sheet_command(ctx, **params):
       skincli sheet --loop --size 240x200 -o walk-sheet.png        # 8 frames, 4x2
       skincli sheet --frames 0,12,24,36 --grid 4x1 -o four.png
       skincli sheet assets/twist -a twist --methods lbs,dqs,cor --grid 4 -o methods.png
+      skincli sheet mannequin --motion walk.bvh --grid 4x2 -o walk-sheet.png
     """
     from ..sheet import sheet
 
