@@ -130,6 +130,17 @@ class FaultDriver(threading.Thread):
                 self.batch_cpu = seen
             time.sleep(0.1)
 
+    def workers_now(self, patience: float = 30.0) -> list[int]:
+        """The workers, waiting while there are none (between a worker's death and its
+        replacement, or while a nanny restarts one) until the batch ends."""
+        deadline = time.monotonic() + patience
+        while not self.finished.is_set() and time.monotonic() < deadline:
+            workers = worker_processes(self.tag)
+            if workers:
+                return workers
+            time.sleep(0.05)
+        return []
+
     def run(self) -> None:
         threading.Thread(target=self.watch_cpu, daemon=True).start()
         for share, action in self.plan:
@@ -137,7 +148,7 @@ class FaultDriver(threading.Thread):
                 if len(list(self.outdir.glob("*.png"))) >= share * self.jobs:
                     break
                 time.sleep(0.05)
-            workers = worker_processes(self.tag)
+            workers = self.workers_now()
             if self.finished.is_set() or not workers:
                 return
             busy = [pid for pid in workers if is_running(pid)]

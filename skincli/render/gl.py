@@ -358,7 +358,9 @@ class _DynamicTexture:
         sampler = pr.Sampler(magFilter=pr.GLTF.LINEAR, minFilter=pr.GLTF.LINEAR,
                              wrapS=pr.GLTF.CLAMP_TO_EDGE, wrapT=pr.GLTF.CLAMP_TO_EDGE)
         # Row order: pyrender flips rows on upload; _flat_quad's uv undo that.
-        self.texture = pr.Texture(source=self.rgba.copy(), source_channels="RGBA", sampler=sampler)
+        from .pyrender_ext import UploadedTexture
+
+        self.texture = UploadedTexture(source=self.rgba.copy(), source_channels="RGBA", sampler=sampler)
 
     def update(self, darkness: np.ndarray) -> None:
         from OpenGL import GL

@@ -242,6 +242,16 @@ class OffscreenRenderer(pyrender.OffscreenRenderer):
             renderer._main_fb_ms = multisampled
             renderer.labelling = False
 
+    def delete(self) -> None:
+        """pyrender's delete without its closing ``gc.collect()`` (0.1-0.2 s a context,
+        paid by every batch job): the GL objects are freed by the renderer's delete and
+        the context's destruction, and nothing waits on Python's collector for them."""
+        if self._renderer is not None:
+            self._platform.make_current()
+            self._renderer.delete()
+            self._platform.delete_context()
+        self._renderer = self._platform = None
+
     def render_offscreen(self, scene, flags=RenderFlags.NONE):
         """(colour (H, W, 3) uint8, None) of ``scene``: pyrender's own renderer into its
         framebuffer, on every platform; the context must be current. (``render`` draws
@@ -250,6 +260,26 @@ class OffscreenRenderer(pyrender.OffscreenRenderer):
         self._renderer.viewport_width = self.viewport_width
         self._renderer.viewport_height = self.viewport_height
         return self._renderer.render(scene, flags | RenderFlags.OFFSCREEN)
+
+
+class UploadedTexture(pyrender.Texture):
+    """A texture allocated and uploaded without mipmaps, for one sampled with linear
+    filtering only (the floor's shadow decal): pyrender builds mipmaps for any texture
+    given a source, and on llvmpipe the first ``glGenerateMipmap`` of a context costs
+    ~0.2 s (Mesa compiles its blit shaders), more than drawing a small frame."""
+
+    def _add_to_context(self):
+        source, self.source = self.source, None  # pyrender then allocates, without mipmaps
+        self.width, self.height = source.shape[1], source.shape[0]
+        try:
+            super()._add_to_context()
+        finally:
+            self.source = source
+        GL.glBindTexture(self.tex_type, self._texid)
+        # Rows flipped as pyrender uploads a source, so the quads' uv read it alike.
+        GL.glTexSubImage2D(self.tex_type, 0, 0, 0, self.width, self.height, GL.GL_RGBA,
+                           GL.GL_UNSIGNED_BYTE, np.ascontiguousarray(source[::-1]))
+        GL.glBindTexture(self.tex_type, 0)
 
 
 class OrderedScene(pyrender.Scene):
