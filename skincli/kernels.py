@@ -6,10 +6,12 @@ frame:
     p'_v = Σ_k w_vk M_{i_vk} p_v        n'_v = normalize(Σ_k w_vk L_{i_vk} n_v)
 
 with M (3, 4) a bone's skinning matrix ``T B^-1`` and L its linear (3, 3) part, the
-formula of ``skin.linear_blend``. Each vertex accumulates its 12 blended matrix entries
-in registers, so no (V, K, 3, 4) or (V, 3, 4) temporary exists; results go into output
-arrays the caller may provide and reuse. Indices may be uint8/uint16 and weights float32
-(``compact_influences``), vertices float32 or float64.
+formula of ``skin.linear_blend``. Each vertex accumulates its blended matrix in vector
+registers (``kernels_simd``: explicit vector instructions, the same bits on every CPU),
+so no (V, K, 3, 4) or (V, 3, 4) temporary exists; results go into output arrays the
+caller may provide and reuse. Indices may be uint8/uint16 and weights float32
+(``compact_influences``), vertices float32 or float64: nothing is converted per call
+but the bone matrices (B x 16 numbers a frame).
 
 Forward kinematics (``forward_kinematics``): global translations, rotations and
 matrices in one pass, parallel over frames, bit for bit what ``pose`` computes in numpy.
@@ -37,68 +39,6 @@ _compiled = None  # {"lbs", "fk", "libm"} numba dispatchers once built; False wi
 # numba vectorizes math functions with Intel's SVML when that library is installed, and
 # SVML rounds differently from CPU to CPU; skincli wants the C library's bits (libm.py).
 os.environ.setdefault("NUMBA_DISABLE_INTEL_SVML", "1")
-
-# Of numba's fast-math flags only "contract": it lets a*b + c become one fused
-# multiply-add (one rounding instead of two, so never less accurate), which is what makes
-# the kernel reach ~120 million vertices/s on 2 cores instead of ~95 (its inner loop is
-# bound by floating-point issue, not memory). Reassociation, no-NaN/no-Inf and
-# approximate division stay off, so results match the numpy path to rounding.
-_FASTMATH = {"contract"}
-
-
-def _lbs_kernel(vertices, normals, indices, weights, bones, out_positions, out_normals, one):
-    """The numba body of ``linear_blend`` (compiled by ``_kernels``). vertices (V, 3), normals (V, 3) or
-    (0, 3) for none, indices (V, K), weights (V, K), bones (F, B, 3, 4) in the vertex
-    dtype; writes out_positions (F, V, 3) and out_normals (F, V, 3) (or (F, 0, 3)).
-    one: 1 as a scalar of the vertex dtype, so that literals do not promote float32
-    arithmetic to float64 (numba follows numpy's scalar promotion rules).
-    Returns the number of influences whose bone index is out of range (those are
-    skipped, their bone never read)."""
-    vertex_count, influence_count = indices.shape
-    frame_count, bone_count = bones.shape[0], bones.shape[1]
-    with_normals = normals.shape[0] == vertex_count
-    bad = 0
-    for v in _prange(vertex_count):
-        px, py, pz = vertices[v, 0], vertices[v, 1], vertices[v, 2]
-        for f in range(frame_count):
-            zero = one - one
-            m00 = m01 = m02 = m03 = m10 = m11 = m12 = m13 = m20 = m21 = m22 = m23 = zero
-            for k in range(influence_count):
-                b = indices[v, k]
-                if b >= bone_count or b < 0:  # checked even at weight 0, as numpy would
-                    if f == 0:
-                        bad += 1
-                    continue
-                w = weights[v, k]
-                if w == 0:  # padding slots: skip the 12 multiply-adds
-                    continue
-                m = bones[f, b]
-                m00 += w * m[0, 0]
-                m01 += w * m[0, 1]
-                m02 += w * m[0, 2]
-                m03 += w * m[0, 3]
-                m10 += w * m[1, 0]
-                m11 += w * m[1, 1]
-                m12 += w * m[1, 2]
-                m13 += w * m[1, 3]
-                m20 += w * m[2, 0]
-                m21 += w * m[2, 1]
-                m22 += w * m[2, 2]
-                m23 += w * m[2, 3]
-            out_positions[f, v, 0] = m00 * px + m01 * py + m02 * pz + m03
-            out_positions[f, v, 1] = m10 * px + m11 * py + m12 * pz + m13
-            out_positions[f, v, 2] = m20 * px + m21 * py + m22 * pz + m23
-            if with_normals:
-                nx, ny, nz = normals[v, 0], normals[v, 1], normals[v, 2]
-                sx = m00 * nx + m01 * ny + m02 * nz
-                sy = m10 * nx + m11 * ny + m12 * nz
-                sz = m20 * nx + m21 * ny + m22 * nz
-                length = np.sqrt(sx * sx + sy * sy + sz * sz)
-                scale = one / length if length > 0 else one
-                out_normals[f, v, 0] = sx * scale
-                out_normals[f, v, 1] = sy * scale
-                out_normals[f, v, 2] = sz * scale
-    return bad
 
 
 def _fk_kernel(parents, translations, rotations, out_translations, out_rotations,
@@ -209,8 +149,10 @@ def _kernels():
             cached = _use_skincli_cache(numba)
             _prange = numba.prange
             _write_matrix = numba.njit(inline="always", cache=cached)(_write_matrix)
+            from . import kernels_simd
+
             options = dict(parallel=True, cache=cached, nogil=True, error_model="numpy")
-            _compiled = {"lbs": numba.njit(fastmath=_FASTMATH, **options)(_lbs_kernel),
+            _compiled = {"lbs": kernels_simd.compile_kernel(fastmath=False, **options),
                          # FK is cheap: plain IEEE arithmetic keeps it identical to numpy.
                          "fk": numba.njit(fastmath=False, **options)(_fk_kernel),
                          # The C library's functions, called element by element (libm.py).
@@ -424,10 +366,11 @@ def linear_blend(vertices, normals, indices, weights, bone_matrices,
     weights = _as_kernel_array(weights, _WEIGHT_DTYPES, np.float64)
     bone_matrices = np.asarray(bone_matrices)
     _check_shapes(vertices, normals, indices, weights, bone_matrices)
+    from .kernels_simd import column_bones
+
     dtype, count = vertices.dtype, len(vertices)
     leading, bone_count = bone_matrices.shape[:-3], bone_matrices.shape[-3]
-    bones = np.ascontiguousarray(bone_matrices[..., :3, :], dtype=dtype)
-    bones = bones.reshape((-1, bone_count, 3, 4))
+    bones = column_bones(bone_matrices, dtype)
     frames, shape = len(bones), leading + (count, 3)
     positions = _output(out_positions, shape, dtype, "out_positions")
     if normals is None:
@@ -435,9 +378,9 @@ def linear_blend(vertices, normals, indices, weights, bone_matrices,
     else:
         normals_in = np.ascontiguousarray(normals, dtype=dtype)
         normals_out = _output(out_normals, shape, dtype, "out_normals")
-    bad = _run("lbs", vertices, normals_in, indices, weights, bones,
-               positions.reshape((frames, count, 3)),
-               normals_out.reshape((frames, len(normals_in), 3)), dtype.type(1))
-    if bad:
+    if _run("lbs", vertices, normals_in, indices, weights, bones,
+            positions.reshape((frames, count, 3)),
+            normals_out.reshape((frames, len(normals_in), 3))):
+        bad = np.count_nonzero((indices < 0) | (indices >= bone_count))
         raise IndexError(f"{bad} influences name a bone outside 0..{bone_count - 1}")
     return positions, (None if normals is None else normals_out)
