@@ -46,9 +46,14 @@ class Deformer:
         self.mesh, self.skin, self.method = mesh, skin, method
         self.compiled = kernels.worth_compiling(mesh.vertex_count, frames)
         self.indices, self.weights = limit_influences(skin.indices, skin.weights, max_influences)
-        # The kernel's arrays, made once: the smallest index type for the bones, contiguous.
-        self.kernel_indices = kernels.compact_influences(self.indices, self.weights,
-                                                         skin.bone_count, np.float64)[0]
+        # The kernel's indices in the smallest type for the bones, made once for a deformer
+        # called again and again (a quarter of int32's reads each call); for one call the
+        # conversion (~2 ms for 1M vertices) would cost more than it saves, and dqs and cor
+        # do not use it.
+        self.kernel_indices = self.indices
+        if method == "lbs" and self.compiled and frames > 1:
+            self.kernel_indices = kernels.compact_influences(self.indices, self.weights,
+                                                             skin.bone_count, np.float64)[0]
         self.centers = centers_of_rotation(mesh, self.indices, self.weights) if method == "cor" else None
 
     def __call__(self, bone_matrices, morph_weights=None, normals: bool = True):
