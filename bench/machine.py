@@ -29,6 +29,47 @@ def cpu_target() -> str | None:
     return llvm.get_host_cpu_name()
 
 
+def numpy_simd() -> dict:
+    """numpy's SIMD levels as ``np.show_runtime`` reports them: the baseline it was built
+    for, and the dispatched levels this CPU has and lacks (X86_V3: AVX2 and FMA; X86_V4:
+    AVX-512). numpy's results may differ in the last bits between levels."""
+    from numpy._core import _multiarray_umath as umath
+
+    dispatch = list(umath.__cpu_dispatch__)
+    features = umath.__cpu_features__
+    return {"baseline": list(umath.__cpu_baseline__),
+            "found": [f for f in dispatch if features.get(f)],
+            "not_found": [f for f in dispatch if not features.get(f)]}
+
+
+# The host features that decide the width of compiled vector code.
+VECTOR_FEATURES = ("sse4.2", "avx", "avx2", "fma", "avx512f", "avx512bw", "avx512vl")
+
+
+def numba_target() -> dict:
+    """What numba compiles the kernels for: LLVM's name for the host CPU (numba's
+    default target unless NUMBA_CPU_NAME says otherwise) and its vector features."""
+    try:
+        import llvmlite.binding as llvm
+    except ImportError:
+        return {}
+    features = llvm.get_host_cpu_features()
+    return {"cpu_name": os.environ.get("NUMBA_CPU_NAME") or llvm.get_host_cpu_name(),
+            "vector_features": [f for f in VECTOR_FEATURES if features.get(f)]}
+
+
+def simd_text(description: dict) -> str:
+    """One line: numpy's SIMD levels and numba's target."""
+    simd = description.get("numpy_simd") or {}
+    target = description.get("numba_target") or {}
+    text = (f"numpy SIMD baseline {'+'.join(simd.get('baseline', [])) or '?'}, "
+            f"found {'+'.join(simd.get('found', [])) or 'none'}")
+    if target:
+        text += (f" · numba target {target['cpu_name']} "
+                 f"({', '.join(target['vector_features']) or 'no vector features'})")
+    return text
+
+
 def memory_gib() -> float | None:
     try:
         for line in Path("/proc/meminfo").read_text().splitlines():
@@ -94,7 +135,9 @@ def describe(root: Path) -> dict:
         "os": platform.platform(),
         "python": platform.python_version(),
         "numpy": numpy.__version__,
+        "numpy_simd": numpy_simd(),
         **numba_description(),
+        "numba_target": numba_target(),
         "commit": git_commit(root),
         "uncommitted": uncommitted(root),
         "load_average_at_start": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,

@@ -84,7 +84,8 @@ def main(argv=None) -> int:
     print(f"\n{description['date']} · {description['cpu']} ({description['cpu_target']}) · "
           f"{description['cores']} cores · "
           f"numpy {description['numpy']} · numba {description['numba']} · "
-          f"load average {load_text(description)}\n")
+          f"load average {load_text(description)}")
+    print(machine.simd_text(description) + "\n")
     if max((load[0] for load in loads(description)), default=0.0) > 0.5:
         print("(the machine was busy during the run: figures are pessimistic)\n")
     print(report.table(rows))

@@ -1,19 +1,23 @@
 """Skinning throughput (vertices/s, positions and normals) of the compiled kernel, beside
-plain numpy gather-then-einsum in the same run, and skincli's numpy fallback path."""
+plain numpy gather-then-einsum in the same run, and skincli's numpy fallback path; at
+V=1M K=4 also beside the scalar numba loop the kernel was before issue 20
+(bench/scalar_lbs.py), float32 against float64, and the API path ``rig.deform(pose)``
+of a 1M-vertex rig (float64, as a Mesh stores its vertices)."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from bench.report import Row
-from bench.timing import measure
+from bench.timing import measure, measure_side_by_side
 
 JOINTS = 24
 SIZES = (10_000, 100_000, 1_000_000)
 QUICK_SIZES = (10_000, 100_000)
 INFLUENCES = (4, 8)
 DTYPES = (np.float32, np.float64)
-TARGET_VERTICES_PER_S = 100e6  # V = 1M, K = 4, float32 (issue 6)
+TARGET_VERTICES_PER_S = 150e6  # V = 1M, K = 4, float32, and rig.deform (issue 20)
+SCALAR = "scalar numba loop (before #20)"
 
 
 def gather_einsum_lbs(vertices, normals, indices, weights, bone_matrices):
@@ -75,11 +79,80 @@ def configuration_rows(count, influences, dtype, runs, rng) -> list[Row]:
     return rows
 
 
+def before_after_rows(count, runs, rng) -> list[Row]:
+    """The kernel at K=4 in float32 and float64 beside the scalar loop it replaced, all
+    four called in turn, and float32's rate against float64's."""
+    from skincli import kernels
+
+    from bench.scalar_lbs import scalar_linear_blend
+
+    calls, label = {}, f"V={count:,} K=4"
+    for dtype in DTYPES:
+        arrays = synthetic_skin(count, 4, dtype, rng)
+        out = (np.empty((count, 3), dtype), np.empty((count, 3), dtype))
+        name = np.dtype(dtype).name
+        calls[name] = lambda arrays=arrays, out=out: kernels.linear_blend(*arrays, *out)
+        calls["scalar " + name] = lambda arrays=arrays, out=out: scalar_linear_blend(*arrays, *out)
+    timings = measure_side_by_side(calls, runs, min_seconds=0.2)
+    rows = []
+    for dtype in DTYPES:
+        name = np.dtype(dtype).name
+        fast, slow = timings[name], timings["scalar " + name]
+        rows.append(Row("skinning", f"kernel {label} {name}, positions and normals", fast.rate(count),
+                        "vertices/s", slow.rate(count), SCALAR,
+                        TARGET_VERTICES_PER_S if dtype is np.float32 else None,
+                        median_s=fast.median, best_s=fast.best, runs=fast.runs))
+    ratio = timings["float64"].median / timings["float32"].median
+    before = timings["scalar float64"].median / timings["scalar float32"].median
+    rows.append(Row("skinning", f"kernel {label}: float32 rate / float64 rate", ratio, "x",
+                    target=1.0, note=f"the scalar loop's: {before:.2f}"))
+    return rows
+
+
+def deform_rows(rows_count, runs) -> list[Row]:
+    """``rig.deform(pose)`` of a skinned grid (1M vertices, 24 joints, K=4; float64, int32
+    indices as a Skin holds them), positions and with normals, beside the scalar loop
+    given the same arrays and a new output array each call, as rig.deform makes."""
+    from skincli.pose import skinning_matrices
+
+    from bench.scalar_lbs import scalar_linear_blend
+    from tests import rigs
+
+    rig = rigs.skinned_grid(rows_count, 1000)
+    mesh, skin = rig.mesh, rig.skin
+    count = mesh.vertex_count
+    pose = rig.sample(0.5)
+
+    def scalar(normals):
+        def call():
+            out = np.empty((count, 3)), (np.empty((count, 3)) if normals else None)
+            scalar_linear_blend(mesh.vertices, mesh.normals if normals else None, skin.indices,
+                                skin.weights, skinning_matrices(pose, skin), *out)
+        return call
+
+    timings = measure_side_by_side({
+        "positions": lambda: rig.deform(pose), "normals": lambda: rig.deform(pose, normals=True),
+        "scalar positions": scalar(False), "scalar normals": scalar(True)}, runs, min_seconds=0.2)
+    rows = []
+    for key, what in (("positions", "positions"), ("normals", "positions and normals")):
+        fast, slow = timings[key], timings["scalar " + key]
+        rows.append(Row("skinning", f"rig.deform(pose) V={count:,} K=4 float64, {what}",
+                        fast.rate(count), "vertices/s", slow.rate(count), SCALAR,
+                        TARGET_VERTICES_PER_S, median_s=fast.median, best_s=fast.best,
+                        runs=fast.runs, note="API path: skinning matrices, output allocated"))
+    return rows
+
+
 def run(runs: int, quick: bool) -> list[Row]:
+    from skincli import kernels
+
     rng = np.random.default_rng(6)
     rows = []
     for count in QUICK_SIZES if quick else SIZES:
         for influences in INFLUENCES:
             for dtype in DTYPES:
                 rows.extend(configuration_rows(count, influences, dtype, runs, rng))
+    if kernels.available():
+        rows.extend(before_after_rows(QUICK_SIZES[-1] if quick else SIZES[-1], runs, rng))
+        rows.extend(deform_rows(100 if quick else 1000, runs))
     return rows

@@ -46,3 +46,23 @@ def measure_command(argv: list[str], runs: int, env: dict | None = None) -> Timi
                        env=environment, check=False)
 
     return measure(run, runs)
+
+
+def measure_side_by_side(functions: dict, runs: int, warmup: int = 1,
+                         min_seconds: float = 0.0) -> dict[str, Timing]:
+    """``measure`` of several functions called in turn, one call each per round, so a
+    change in the machine's load (it is shared) slows them alike and their ratio holds."""
+    for function in functions.values():
+        for _ in range(warmup):
+            function()
+    samples: dict[str, list[float]] = {name: [] for name in functions}
+    rounds = 0
+    while rounds < runs or min(sum(s) for s in samples.values()) < min_seconds:
+        for name, function in functions.items():
+            start = time.perf_counter()
+            function()
+            samples[name].append(time.perf_counter() - start)
+        rounds += 1
+        if rounds >= 20 * runs:
+            break
+    return {name: Timing(statistics.median(s), min(s), len(s)) for name, s in samples.items()}
