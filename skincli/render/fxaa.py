@@ -25,6 +25,7 @@ flipped the filter's tie-breaking comparisons between AVX2 and AVX-512 machines.
 from __future__ import annotations
 
 import sys
+import threading
 
 import numpy as np
 
@@ -170,12 +171,14 @@ _prange = range  # numba.prange once compiled (``_compiled``)
 _kernel = None
 
 
-def antialiased(image: np.ndarray) -> np.ndarray:
+def antialiased(image: np.ndarray, in_place: bool = False) -> np.ndarray:
     """``fxaa(image)``: compiled when numba is loaded in this process already (the
     skinning of any mesh of a few thousand vertices loads it), else in numpy; the same
-    bytes either way. ``prefer_compiled`` loads it for long renders of small meshes."""
+    bytes either way. ``prefer_compiled`` loads it for long renders of small meshes.
+    in_place: the compiled filter may write the result into ``image`` (a C-contiguous
+    picture the caller owns), which saves allocating a new one every frame."""
     if _kernel is not None or "numba" in sys.modules:
-        result = fxaa_compiled(image)
+        result = fxaa_compiled(image, in_place)
         if result is not None:
             return result
     return fxaa(image)
@@ -187,27 +190,48 @@ def prefer_compiled() -> None:
     _compiled()
 
 
-def fxaa_compiled(image: np.ndarray) -> np.ndarray | None:
-    """``fxaa(image)`` by the compiled loop; None when numba is unavailable."""
+def fxaa_compiled(image: np.ndarray, in_place: bool = False) -> np.ndarray | None:
+    """``fxaa(image)`` by the compiled loop; None when numba is unavailable. in_place:
+    the result goes into ``image`` itself when it is a writable C-contiguous array."""
     kernel = _compiled()
     if kernel is None:
         return None
-    image = np.ascontiguousarray(image)
     if image.shape[0] < 2 or image.shape[1] < 2:
-        return image.copy()
-    out = image.copy()
-    brightness = np.empty(image.shape[:2], np.float32)
-    levels = np.empty(image.shape[:2], np.uint8)
+        return np.array(image)
+    scratch = _scratch(image.shape, image.dtype)
+    if in_place and image.flags.c_contiguous and image.flags.writeable:
+        source, out = scratch["source"], image  # the filter reads the picture as drawn
+        np.copyto(source, image)
+    else:
+        source, out = np.ascontiguousarray(image), np.array(image, order="C")
     from ..kernels import run_compiled
 
-    run_compiled(kernel, image, out, brightness, levels, EDGE_LEVELS,
-                 np.asarray(SEARCH_STEPS[1:], np.float32))
+    run_compiled(kernel, source, out, scratch["brightness"], scratch["levels"], scratch["edges"],
+                 EDGE_LEVELS, np.asarray(SEARCH_STEPS[1:], np.float32))
     return out
 
 
+_buffers = threading.local()
+
+
+def _scratch(shape, dtype) -> dict:
+    """This thread's working arrays for pictures of ``shape`` and ``dtype``, kept between frames: new
+    ones each frame cost more in page faults (~640 for 640x480, about a millisecond)
+    than the filter's own work."""
+    kept = getattr(_buffers, "arrays", None)
+    if kept is None or kept["source"].shape != tuple(shape) or kept["source"].dtype != dtype:
+        height, width = shape[:2]
+        kept = {"source": np.empty(shape, dtype),
+                "brightness": np.empty((height, width), np.float32),
+                "levels": np.empty((height, width), np.uint8),
+                "edges": np.empty((height, width), np.bool_)}
+        _buffers.arrays = kept
+    return kept
+
+
 # The per-pixel helpers of the kernel, compiled inline into it.
-_HELPERS = ("_is_edge", "_level", "_luma_at", "_bilinear_at", "_search_end", "_along",
-            "_blend_pixel")
+_HELPERS = ("_luma_row", "_edge_row", "_is_edge", "_level", "_luma_at", "_bilinear_at",
+            "_search_end", "_along", "_blend_pixel")
 
 
 def _compiled():
@@ -219,6 +243,11 @@ def _compiled():
         if jit is None:
             _kernel = False
         else:
+            # The kernel's edge test computes the table EDGE_LEVELS (a lookup would stop
+            # its loop from being vectorized); the two must agree at every level.
+            levels = np.arange(256)
+            if not np.array_equal(np.maximum((levels + 7) >> 3, 8), EDGE_LEVELS):
+                raise RuntimeError("fxaa: _edge_row's threshold no longer matches EDGE_LEVELS")
             import numba
 
             _prange = numba.prange
@@ -228,31 +257,59 @@ def _compiled():
     return _kernel or None
 
 
-def _fxaa_kernel(image, out, brightness, levels, edge_levels, steps):
-    height, width, channels = image.shape
-    scale = np.float32(255 * 1000)
+def _fxaa_kernel(image, out, brightness, levels, edges, edge_levels, steps):
+    height, width = levels.shape
     for y in _prange(height):
-        for x in range(width):
-            total = (np.int32(image[y, x, 0]) * 299 + np.int32(image[y, x, 1]) * 587
-                     + np.int32(image[y, x, 2]) * 114)
-            luma_value = np.float32(total) / scale
-            brightness[y, x] = luma_value
-            levels[y, x] = np.uint8(np.rint(luma_value * np.float32(255)))
+        _luma_row(image[y], brightness[y], levels[y])
     for row in _prange(height):
         y = np.int64(row)  # prange's index is unsigned: y - 1 would become a float
-        inside = 0 < y < height - 1
+        flags = edges[y]
+        if 0 < y < height - 1:
+            _edge_row(levels[y - 1], levels[y], levels[y + 1], flags)
+            for x in (0, width - 1):  # the picture's border repeated outside
+                flags[x] = _is_edge(levels, y, x, edge_levels)
+        else:
+            for x in range(width):
+                flags[x] = _is_edge(levels, y, x, edge_levels)
         for x in range(width):
-            if inside and 0 < x < width - 1:  # no clamping: the common case, made quick
-                centre = levels[y, x]
-                north, south = levels[y - 1, x], levels[y + 1, x]
-                west, east = levels[y, x - 1], levels[y, x + 1]
-                highest = max(max(max(max(north, south), west), east), centre)
-                lowest = min(min(min(min(north, south), west), east), centre)
-                edge = np.int64(highest) - np.int64(lowest) >= np.int64(edge_levels[highest])
-            else:
-                edge = _is_edge(levels, y, x, edge_levels)
-            if edge:
+            if flags[x]:
                 _blend_pixel(image, out, brightness, y, x, steps)
+
+
+# The two whole-picture loops are written so that LLVM vectorizes them (~0.3 ms of the
+# ~1.5 ms a frame took): a row at a time with indices that never go negative (numba's
+# wrap-around test for a negative index had kept the loops scalar), and the channels of
+# RGB pixels at constant offsets.
+
+def _luma_row(pixels, brightness, levels):
+    """``luma`` and its 1/255 steps of one row of (W, C) pixels."""
+    scale = np.float32(255 * 1000)
+    flat = pixels.reshape(-1)
+    if pixels.shape[1] == 3:
+        for x in range(pixels.shape[0]):
+            total = (np.int32(flat[3 * x]) * 299 + np.int32(flat[3 * x + 1]) * 587
+                     + np.int32(flat[3 * x + 2]) * 114)
+            value = np.float32(total) / scale
+            brightness[x] = value
+            levels[x] = np.uint8(np.rint(value * np.float32(255)))
+    else:
+        for x in range(pixels.shape[0]):
+            total = (np.int32(pixels[x, 0]) * 299 + np.int32(pixels[x, 1]) * 587
+                     + np.int32(pixels[x, 2]) * 114)
+            value = np.float32(total) / scale
+            brightness[x] = value
+            levels[x] = np.uint8(np.rint(value * np.float32(255)))
+
+
+def _edge_row(above, levels, below, flags):
+    """flags[1:-1] of an inner row: ``edge_pixels``'s test with EDGE_LEVELS computed,
+    max(ceil(h / 8), 8) for the brightest level h (checked against the table)."""
+    for x in range(1, levels.shape[0] - 1):
+        centre = levels[x]
+        highest = max(max(max(max(above[x], below[x]), levels[x - 1]), levels[x + 1]), centre)
+        lowest = min(min(min(min(above[x], below[x]), levels[x - 1]), levels[x + 1]), centre)
+        threshold = max((np.int32(highest) + 7) >> 3, 8)
+        flags[x] = np.int32(highest) - np.int32(lowest) >= threshold
 
 
 def _level(levels, y, x):

@@ -235,7 +235,8 @@ class Renderer:
             if points is not None:
                 self._shadow["texture"].update(shadow_field(points, self._shadow["grid"]))
         color, _ = self._offscreen.render_offscreen(self.scene)
-        return antialiased(color) if self.antialias == "fxaa" else color
+        # The read-back picture is this frame's own array: filtered in place.
+        return antialiased(color, in_place=True) if self.antialias == "fxaa" else color
 
     # -- the face pass (annotations) ---------------------------------------------------
 
