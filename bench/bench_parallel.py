@@ -1,9 +1,10 @@
 """Parallel rendering benchmarks: ``skincli render`` of 240 cat frames to MP4 with
-``--jobs 1`` and ``--jobs 2``, and a 20-job ``skincli batch`` with 1 and 2 local
-workers. Wall time of whole processes, the median of a few runs, the variants run in
-turn so a change in the machine's load hits both alike; also the CPU time one process
-used (user + system, children included), which shows how much of the cores it already
-keeps busy.
+``--jobs 1``, ``--jobs 2`` and as the default run (``--jobs auto``), beside bare pyrender
+drawing and encoding the same frames (bench/bare_video.py, its frames posed beforehand),
+and a 20-job ``skincli batch`` with 1 and 2 local workers. Wall time of whole processes,
+the median of a few runs, the variants run in turn so a change in the machine's load
+hits them alike; also the CPU time one process used (user + system, children included),
+which shows how much of the cores it already keeps busy.
 
     .venv/bin/python bench/bench_parallel.py [--quick] [--runs N]
 
@@ -70,16 +71,55 @@ def alternate(variants: dict, runs: int) -> dict:
             for name, values in samples.items()}
 
 
+def bare_frames(path: Path, arguments: list[str]) -> None:
+    """What bench/bare_video.py draws, into ``path`` (.npz): the frames, camera, lens and
+    lights of ``skincli render`` with ``arguments``, posed by skincli's own plan."""
+    import numpy as np
+
+    from skincli.commands.render import render_command, request_of
+    from skincli.render.gl import SKIN_COLOR, _add_lights, srgb_to_linear
+    from skincli.run import Context, load_rig, render_setup
+    from skincli.write import DEFAULT_CRF, ENCODER_PRESET
+
+    with render_command.make_context("render", list(arguments)) as context:
+        request = request_of(context.params)
+    setup = render_setup(request, load_rig(request.rig, Context(quiet=True)), Context(quiet=True))
+    plan = setup.plan(request.look, keep=True)
+    chunks = list(plan.frames)
+    shot = plan.shot
+
+    class Lights:  # _add_lights with pyrender's light and scene.add standing in
+        DirectionalLight = staticmethod(lambda color, intensity: intensity)
+        add = staticmethod(lambda light: light)
+
+    lights = _add_lights(Lights, Lights, request.look.light)
+    np.savez(path, positions=np.concatenate([c.positions for c in chunks]).astype(np.float32),
+             normals=np.concatenate([c.normals for c in chunks]).astype(np.float32),
+             faces=setup.poser.rig.mesh.faces, poses=np.asarray(shot.poses),
+             lens=[shot.yfov, shot.aspect, shot.znear, shot.zfar],
+             light_poses=[pose for _, pose in lights], light_intensities=[i for i, _ in lights],
+             color=srgb_to_linear(SKIN_COLOR), size=list(request.look.size), fps=setup.times.rate,
+             crf=DEFAULT_CRF["mp4"], preset=ENCODER_PRESET)
+
+
 def render_figures(folder: Path, runs: int, quick: bool) -> dict:
     frames, fps = QUICK_RENDER_FRAMES if quick else RENDER_FRAMES
     output = folder / "cat.mp4"
+    arguments = ["--frames", frames, "--fps", str(fps), "-o", str(output)]
+    bare = folder / "bare.npz"
+    bare_frames(bare, arguments)
 
     def argv(jobs):
-        return [skincli(), "-q", "render", "--frames", frames, "--fps", str(fps), "--jobs", str(jobs),
-                "-o", str(output)]
+        return [skincli(), "-q", "render", *arguments] + ([] if jobs is None else ["--jobs", str(jobs)])
 
-    figures = alternate({f"jobs {j}": (argv(j), lambda: output.unlink(missing_ok=True)) for j in (1, 2)},
-                        runs)
+    def clean():
+        output.unlink(missing_ok=True)
+
+    variants = {f"jobs {j}": (argv(j), clean) for j in (1, 2)}
+    variants["default"] = (argv(None), clean)
+    variants["bare"] = ([sys.executable, str(ROOT / "bench" / "bare_video.py"), str(bare),
+                         str(output)], clean)
+    figures = alternate(variants, runs)
     figures["frames"] = _frame_count(output)
     return figures
 
@@ -143,7 +183,8 @@ def run(quick: bool = False, runs: int | None = None) -> dict:
     return {
         "cores": cores, "quick": quick, "runs": runs,
         "load_average": list(os.getloadavg()),
-        "render": {**render, "ratio": render["jobs 1"]["median_s"] / render["jobs 2"]["median_s"]},
+        "render": {**render, "ratio": render["jobs 1"]["median_s"] / render["jobs 2"]["median_s"],
+                   "bare_ratio": render["bare"]["median_s"] / render["default"]["median_s"]},
         "batch": {**batch, "ratio": batch["workers 1"]["median_s"] / batch["workers 2"]["median_s"]},
     }
 
@@ -155,7 +196,18 @@ def rows(figures: dict) -> list:
     render, batch = figures["render"], figures["batch"]
     one, two = render["jobs 1"], render["jobs 2"]
     solo, pair = batch["workers 1"], batch["workers 2"]
+    default, bare = render["default"], render["bare"]
     return [
+        Row("end-to-end", f"skincli render cat {render['frames']} frames MP4 (default run)",
+            default["median_s"], "s", bare["median_s"], "bare pyrender drawing + encoding",
+            target=bare["median_s"], higher_is_better=False, median_s=default["median_s"],
+            best_s=default["best_s"], runs=default["runs"],
+            note="whole processes; bare pyrender given the frames posed, untimed"),
+        Row("end-to-end", f"skincli render cat {render['frames']} frames MP4 --jobs 1",
+            one["median_s"], "s", bare["median_s"], "bare pyrender drawing + encoding",
+            higher_is_better=False, median_s=one["median_s"], best_s=one["best_s"],
+            runs=one["runs"], note=f"used {one['cpu_s'] / one['median_s']:.2f} cores; bare "
+            f"pyrender {bare['cpu_s'] / bare['median_s']:.2f}"),
         Row("end-to-end", f"skincli render cat {render['frames']} frames MP4 --jobs 2",
             two["median_s"], "s", one["median_s"], "--jobs 1", target=one["median_s"] / 1.3,
             higher_is_better=False, median_s=two["median_s"], best_s=two["best_s"], runs=two["runs"],

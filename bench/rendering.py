@@ -28,6 +28,8 @@ SIZE = (640, 480)
 TARGET_RATIO = 1.2  # skincli within 1.2x of bare pyrender
 TARGET_SHARE = 5.0  # sampling + skinning under 5% of frame time
 TARGET_ANNOTATED = 1.5  # annotations add less than 50% to the default frame
+TARGET_CAT_DEFAULT = 1.1  # the cat's default frame within 1.1x bare pyrender (issue 20)
+TARGET_FXAA_MS = 1.5  # FXAA of a 640x480 frame (issue 20)
 
 
 def plan_for(rig, frames: int, **settings):
@@ -164,21 +166,22 @@ def measure_rig(rig, frames: int, runs: int, annotated: bool = False) -> dict[st
     return samples
 
 
-def rows_for(label: str, samples: dict[str, list[float]], runs: int) -> list[Row]:
+def rows_for(label: str, samples: dict[str, list[float]], runs: int,
+             default_ratio: float = TARGET_RATIO) -> list[Row]:
     median = {name: float(np.median(values)) for name, values in samples.items()}
     best = {name: float(np.min(values)) for name, values in samples.items()}
     bare, msaa = median["bare"], median["bare-msaa"]
 
-    def row(config, title, baseline, baseline_name, note):
+    def row(config, title, baseline, baseline_name, note, ratio=TARGET_RATIO):
         slowdown = median[config] / baseline
         return Row("render", f"{label}: skincli {title}", median[config], "ms/frame",
-                   baseline, baseline_name, TARGET_RATIO * baseline, False,
-                   f"{slowdown:.2f}x bare's time{note}; target 1.2x",
+                   baseline, baseline_name, ratio * baseline, False,
+                   f"{slowdown:.2f}x bare's time{note}; target {ratio}x",
                    median[config] / 1000, best[config] / 1000, runs)
 
     return [
         row("default", "default (shadow, FXAA)", bare, "bare pyrender, no AA",
-            "; pyrender over OSMesa draws without antialiasing"),
+            "; pyrender over OSMesa draws without antialiasing", default_ratio),
         row("off", "--antialias off (shadow)", bare, "bare pyrender, no AA", ""),
         row("msaa", "--antialias msaa (shadow)", msaa, "bare pyrender, 4x MSAA",
             "; both 4x multisampled"),
@@ -210,6 +213,32 @@ def annotation_rows(samples: dict[str, list[float]], runs: int) -> list[Row]:
     return rows
 
 
+def fxaa_rows(rig, frames: int, runs: int) -> list[Row]:
+    """FXAA alone over the cat's frames as drawn without antialiasing (what the filter is
+    given in a render): the compiled filter beside the numpy one, and whether every
+    frame came out the same bytes from both."""
+    from skincli.render import render_frames
+    from skincli.render.fxaa import fxaa, fxaa_compiled
+
+    poser, plan = plan_for(rig, frames, antialias="off")
+    pictures = list(render_frames(poser, plan))
+    identical = all(np.array_equal(fxaa(p), fxaa_compiled(p)) for p in pictures)
+    samples: dict[str, list[float]] = {"compiled": [], "numpy": []}
+    for _ in range(runs):
+        for name, filter_ in (("compiled", fxaa_compiled), ("numpy", fxaa)):
+            start = time.perf_counter()
+            for picture in pictures:
+                filter_(picture)
+            samples[name].append((time.perf_counter() - start) / len(pictures) * 1000.0)
+    compiled, plain = float(np.median(samples["compiled"])), float(np.median(samples["numpy"]))
+    width, height = SIZE
+    return [Row("render", f"cat {width}x{height}: FXAA of a frame, compiled", compiled, "ms/frame",
+                plain, "numpy FXAA", TARGET_FXAA_MS, False,
+                f"{'the same bytes as numpy' if identical else 'DIFFERS from numpy'} on "
+                f"{len(pictures)} frames", compiled / 1000,
+                float(np.min(samples["compiled"])) / 1000, runs)]
+
+
 def run(runs: int, quick: bool) -> list[Row]:
     passes = min(runs, 3) if quick else min(runs, 5)
     rows: list[Row] = []
@@ -219,8 +248,10 @@ def run(runs: int, quick: bool) -> list[Row]:
                              note="assets/cat not built (make cat)")]
     else:
         samples = measure_rig(cat, 12 if quick else 48, passes, annotated=True)
-        rows += rows_for(f"cat ({len(cat.mesh.faces) // 1000}k triangles, walk)", samples, passes)
+        rows += rows_for(f"cat ({len(cat.mesh.faces) // 1000}k triangles, walk)", samples, passes,
+                         TARGET_CAT_DEFAULT)
         rows.append(share_row(samples, passes))
+        rows += fxaa_rows(cat, 12 if quick else 48, passes)
         rows += annotation_rows(samples, passes)
     dense = rigs.bending_ellipsoid(5 if quick else 7)
     samples = measure_rig(dense, 4 if quick else 12, passes)
