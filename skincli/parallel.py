@@ -281,6 +281,13 @@ def _become_worker(environment: dict) -> None:
             numba.set_num_threads(min(int(threads), numba.config.NUMBA_NUM_THREADS))
         except (ValueError, RuntimeError, AttributeError):
             pass  # numba's own default stands
+        # numba re-reads its settings from the environment whenever it compiles, and
+        # refuses a NUMBA_NUM_THREADS that differs from the pool it launched: a worker
+        # that had to compile a kernel (a cold cache) failed with RuntimeError. The
+        # share set above stands; the variable names the pool numba has.
+        pool = getattr(getattr(numba, "config", None), "NUMBA_NUM_THREADS", None)
+        if pool is not None:
+            os.environ["NUMBA_NUM_THREADS"] = str(pool)
 
 
 class WorkerPool:

@@ -48,3 +48,12 @@ def setup_exits():
 def environment(state, name):
     """A variable of the worker's environment, and the worker's pid."""
     return os.environ.get(name), os.getpid()
+
+
+def compile_kernel(state, value):
+    """Compile a numba function in the worker (as a cold cache makes it do) and run it:
+    -> (value + 1, the worker's numba thread count)."""
+    import numba
+
+    plus_one = numba.njit(lambda x: x + 1)
+    return plus_one(value), numba.get_num_threads()

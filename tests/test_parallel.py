@@ -95,6 +95,34 @@ def test_pool_runs_tasks_and_reports_errors_as_data():
     assert "parallel_tasks.py" in error.trace
 
 
+def test_a_worker_forked_with_numba_loaded_can_still_compile():
+    """The fork server preloads numba; a worker given its share of threads
+    (NUMBA_NUM_THREADS) must still compile a kernel, as it does when the disk cache is
+    cold (numba re-reads the variable then and refused the changed value)."""
+    script = ("from skincli import parallel\n"
+              "from tests import parallel_tasks\n"
+              "if __name__ == '__main__':\n"
+              "    parallel.prepare_render_workers('osmesa')\n"
+              "    with parallel.WorkerPool(2, parallel_tasks.setup, (0,),\n"
+              "                             parallel.worker_environment(2)) as pool:\n"
+              "        pool.submit('a', parallel_tasks.compile_kernel, 41)\n"
+              "        outcomes = []\n"
+              "        while not outcomes:\n"
+              "            outcomes = pool.wait(1.0)\n"
+              "    print(outcomes[0].status, outcomes[0].value)\n")
+    path = ROOT / "tests" / f"_compile_in_worker_{uuid.uuid4().hex}.py"
+    path.write_text(script)
+    try:
+        result = subprocess.run([sys.executable, str(path)], capture_output=True, text=True,
+                                cwd=ROOT, timeout=300, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    finally:
+        path.unlink(missing_ok=True)
+    assert result.returncode == 0, result.stderr
+    status, value = result.stdout.split(maxsplit=1)
+    assert status == "done", value
+    assert value.startswith("(42, ")
+
+
 def test_a_dead_worker_loses_only_its_task_and_is_replaced(tmp_path):
     from tests import parallel_tasks
 
