@@ -178,6 +178,24 @@ def run_compiled(kernel, *arguments):
         return kernel(*arguments)
 
 
+def warm_up() -> None:
+    """Load the skinning kernel a render's deformer calls (float64 vertices, uint8
+    indices, float64 weights) from the disk cache now, without running it: numba's first
+    load also imports its own support (scipy's BLAS among it), ~0.7 s in all. The fork
+    server does this once, so each rendering worker it forks starts with it loaded."""
+    compiled = _kernels()
+    if not compiled:
+        return
+    import numba
+
+    def array(dtype, ndim):
+        return numba.typeof(np.empty((1,) * ndim, dtype))
+
+    real, index = array(np.float64, 2), array(np.uint8, 2)
+    compiled["lbs"].compile((real, real, index, real, array(np.float64, 4), array(np.float64, 3),
+                             array(np.float64, 3)))
+
+
 def _use_skincli_cache(numba) -> bool:
     """Point numba's on-disk cache at skincli's cache folder (``skincli.cache``), not
     the package's own ``__pycache__``, unless NUMBA_CACHE_DIR chooses a folder; False

@@ -115,6 +115,18 @@ def interrupts_deferred():
         signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
+def workers_likely(requested, output) -> bool:
+    """Whether a render asked for ``requested`` jobs into ``output`` will probably use
+    worker processes, known before the rig is read: an explicit count above 1, or
+    "auto" on several cores for anything but one picture (.png). Starting the fork
+    server then lets it load the GL stack and the compiled kernels (~2 s) while this
+    process reads the rig and fits the camera; when "auto" settles on one process after
+    all, the server has only spent the idle core's time."""
+    if requested != "auto":
+        return int(requested) > 1
+    return available_cores() > 1 and not str(output).lower().endswith(".png")
+
+
 def prepare_render_workers(backend: str) -> None:
     """Start the fork server now, importing the GL stack for ``backend`` once, so that
     it loads while this process reads the rig and fits the camera. The server keeps the

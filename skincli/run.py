@@ -259,12 +259,12 @@ SETUPS = {RenderRequest: render_setup, WeightsRequest: weights_setup}
 
 def render(request: RenderRequest, context: Context = Context()) -> None:
     """``skincli render``: see RenderRequest."""
-    from .parallel import frames_in_order, prepare_render_workers, render_jobs
+    from .parallel import frames_in_order, prepare_render_workers, render_jobs, workers_likely
 
     request.validate()
     check_output(request.output)
     check_annotations(request.annotations)
-    if request.jobs != "auto" and request.jobs > 1:
+    if workers_likely(request.jobs, request.output):
         prepare_render_workers(request.look.backend)  # loads while the rig is read
     look, drawn = request.variation.applied(request.look)
     setup = render_setup(request, load_rig(request.rig, context), context, look)
