@@ -165,16 +165,25 @@ def fibonacci_directions(count: int) -> np.ndarray:
                      np.sin(azimuth) * np.sin(polar)], axis=-1)
 
 
-def extreme_points(positions: np.ndarray, directions: np.ndarray) -> np.ndarray:
+def extreme_points(positions: np.ndarray, directions: np.ndarray,
+                   scratch: np.ndarray | None = None) -> np.ndarray:
     """The vertices of positions (F, V, 3) farthest along each direction (D, 3) in each
     frame: (F * D, 3). On them the framing inequality peaks when the directions include
-    the view's (see ``view_directions``); other directions cover the rest of the hull."""
+    the view's (see ``view_directions``); other directions cover the rest of the hull.
+    scratch: a float32 array of at least D * F * V elements to compute in, reused from
+    chunk to chunk (a new 60 MB product per chunk of the cat cost its page faults)."""
     positions = np.asarray(positions)
     frames, vertices, _ = positions.shape
     # One (D, 3) @ (3, F*V) product in float32 (a choice among vertices needs no more),
     # laid out so the argmax runs along contiguous memory: the costly step of planning.
+    # The same product into ``scratch`` gives the same bits (the same BLAS call).
     flat = positions.reshape(-1, 3).astype(np.float32)
-    reach = (directions.astype(np.float32) @ flat.T).reshape(len(directions), frames, vertices)
+    size = len(directions) * frames * vertices
+    if scratch is None or scratch.size < size:
+        scratch = np.empty(size, np.float32)
+    reach = scratch.reshape(-1)[:size].reshape(len(directions), frames * vertices)
+    np.matmul(directions.astype(np.float32), flat.T, out=reach)
+    reach = reach.reshape(len(directions), frames, vertices)
     best = np.argmax(reach, axis=2).T  # (F, D)
     return np.take_along_axis(positions, best[..., None], axis=1).reshape(-1, 3)
 

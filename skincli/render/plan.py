@@ -117,10 +117,12 @@ def framing_points(poser: Poser, times, look: Look, aspect: float, keep: bool = 
     directions the camera fit needs, and the posed chunks when ``keep`` and they fit in
     ``budget`` bytes (else None)."""
     directions = view_directions(look.view(), aspect)
-    points, kept, size = [], [] if keep else None, 0
+    points, kept, size, scratch = [], [] if keep else None, 0, None
     for frames in poser.chunks(times, normals=keep):
         drawn = frames.positions if frames.positions is not None else frames.joints
-        points.append(extreme_points(drawn, directions))
+        if scratch is None:  # the first chunk is the largest
+            scratch = np.empty(len(directions) * drawn.shape[0] * drawn.shape[1], np.float32)
+        points.append(extreme_points(drawn, directions, scratch))
         if kept is not None:
             size += sum(_stored_bytes(a) for a in (frames.positions, frames.normals, frames.joints))
             kept = None if size > budget else kept + [frames]
