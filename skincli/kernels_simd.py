@@ -22,10 +22,10 @@ CPU without FMA computes it exactly in software), where fast-math contraction wo
 depend on the CPU. Results are in the vertex dtype; float64 weights with float32
 vertices are rounded to float32 on loading.
 
-A slot whose index lies outside 0..B-1 reads bone 0 instead (the kernel never reads
-past the bones) and sets the flag the kernel returns; the caller then raises. A
-weight of 0 still multiplies its bone: the sum is unchanged for any finite matrix (an
-accumulator never holds -0), as numpy's path computes it too.
+A block of vertices with a slot whose index lies outside 0..B-1 is not skinned at all
+(the kernel never reads past the bones) and sets the flag the kernel returns; the
+caller then raises. A weight of 0 still multiplies its bone: the sum is unchanged for
+any finite matrix (an accumulator never holds -0), as numpy's path computes it too.
 """
 
 from __future__ import annotations
@@ -134,29 +134,26 @@ class _Arrays:
         self.vector = ir.VectorType(self.real, self.lanes)
 
 
-def _influence(builder, arrays, slot, frame_bones, accumulators, outside):
-    """accumulators += w M of one slot (a flat index into indices and weights); ->
-    (accumulators, outside), outside set when the slot's bone is out of range."""
+def _influence(builder, arrays, slot, frame_bones, accumulators):
+    """accumulators + w M of one slot (a flat index into indices and weights), its bone
+    known to be in range."""
     a = arrays
     raw = _load(builder, a.indices, slot)
     bone = builder.zext(raw, _I64) if a.unsigned else builder.sext(raw, _I64)
-    bad = builder.icmp_unsigned(">=", bone, a.bone_count)  # negative int32 too
-    bone = builder.select(bad, _int(0), bone)
     weight = _load(builder, a.weights, slot)
     if a.weight != a.real:
         weight = builder.fptrunc(weight, a.real)
     weights = _splat(builder, weight, a.lanes)
     start = builder.mul(builder.add(frame_bones, bone), _int(16))
-    blended = [_fma(builder, weights,
-                    _load_vector(builder, a.bones, builder.add(start, _int(j * a.lanes)), a.vector),
-                    accumulator)
-               for j, accumulator in enumerate(accumulators)]
-    return blended, builder.or_(outside, builder.zext(bad, _I64))
+    return [_fma(builder, weights,
+                 _load_vector(builder, a.bones, builder.add(start, _int(j * a.lanes)), a.vector),
+                 accumulator)
+            for j, accumulator in enumerate(accumulators)]
 
 
-def _blend(builder, arrays, vertex, frame, influences, outside):
-    """The vertex's blended matrix in ``frame`` as its 4 columns <4 x T>, and the
-    updated out-of-range flag. influences: K when unrolled, else 0 (a loop)."""
+def _blend(builder, arrays, vertex, frame, influences):
+    """The vertex's blended matrix in ``frame`` as its 4 columns <4 x T>. influences: K
+    when unrolled, else 0 (a loop)."""
     a = arrays
     frame_bones = builder.mul(frame, a.bone_count)
     zero = [ir.Constant(a.vector, None)] * (16 // a.lanes)
@@ -164,22 +161,19 @@ def _blend(builder, arrays, vertex, frame, influences, outside):
         first = builder.mul(vertex, _int(influences))
         accumulators = zero
         for k in range(influences):
-            accumulators, outside = _influence(builder, a, builder.add(first, _int(k)),
-                                               frame_bones, accumulators, outside)
+            accumulators = _influence(builder, a, builder.add(first, _int(k)), frame_bones,
+                                      accumulators)
     else:
         first = builder.mul(vertex, a.influences)
         slots = [cgutils.alloca_once_value(builder, value) for value in zero]
-        flag = cgutils.alloca_once_value(builder, outside)
         with cgutils.for_range(builder, a.influences) as loop:
-            blended, bad = _influence(builder, a, builder.add(first, loop.index), frame_bones,
-                                      [builder.load(s) for s in slots], builder.load(flag))
+            blended = _influence(builder, a, builder.add(first, loop.index), frame_bones,
+                                 [builder.load(s) for s in slots])
             for slot, value in zip(slots, blended):
                 builder.store(value, slot)
-            builder.store(bad, flag)
-        accumulators, outside = [builder.load(s) for s in slots], builder.load(flag)
-    columns = [_lanes(builder, accumulators[(4 * c) // a.lanes], (4 * c) % a.lanes, 4)
-               for c in range(4)]
-    return columns, outside
+        accumulators = [builder.load(s) for s in slots]
+    return [_lanes(builder, accumulators[(4 * c) // a.lanes], (4 * c) % a.lanes, 4)
+            for c in range(4)]
 
 
 def _linear(builder, columns, pointer, index):
@@ -200,25 +194,41 @@ def _unit(builder, arrays, vector):
     return builder.fmul(vector, _splat(builder, scale, 4))
 
 
-def _skin_vertex(builder, arrays, vertex, frame, influences, outside):
-    """Position (and normal) of one vertex in one frame, written; -> the flag."""
+def _skin_vertex(builder, arrays, vertex, frame, influences, normals):
+    """Position (and with ``normals`` the normal) of one vertex in one frame, written."""
     a = arrays
-    columns, outside = _blend(builder, a, vertex, frame, influences, outside)
+    columns = _blend(builder, a, vertex, frame, influences)
     source = builder.mul(vertex, _int(3))
     target = builder.mul(builder.add(builder.mul(frame, a.vertex_count), vertex), _int(3))
     position = builder.fadd(_linear(builder, columns, a.vertices, source), columns[3])
     _store3(builder, position, a.positions, target)
-    with builder.if_then(a.with_normals, likely=True):
+    if normals:
         normal = _unit(builder, a, _linear(builder, columns, a.normals, source))
         _store3(builder, normal, a.skinned, target)
-    return outside
+
+
+def _largest_index(builder, arrays, first, stop):
+    """The largest bone index of vertices first..stop-1, unsigned (a negative int32 is
+    larger than any bone): a plain reduction LLVM vectorizes, so that the vertex loop
+    needs no test of its own (~15% of its instructions)."""
+    a = arrays
+    largest = cgutils.alloca_once_value(builder, _int(0))
+    start = builder.mul(first, a.influences)
+    with cgutils.for_range(builder, builder.sub(builder.mul(stop, a.influences), start)) as loop:
+        raw = _load(builder, a.indices, builder.add(start, loop.index))
+        bone = builder.zext(raw, _I64) if a.unsigned else builder.sext(raw, _I64)
+        current = builder.load(largest)
+        builder.store(builder.select(builder.icmp_unsigned(">", bone, current), bone, current),
+                      largest)
+    return builder.load(largest)
 
 
 @intrinsic
 def _skin_block(typingctx, vertices, normals, indices, weights, bones, positions, skinned,
                 start, stop, influences):
-    """Skin vertices start..stop-1 in every frame; -> 1 if any of their slots names a
-    bone out of range, else 0. influences: a literal K to unroll, or 0 for any K."""
+    """Skin vertices start..stop-1 in every frame; -> 0, or 1 (and nothing written) if
+    any of their slots names a bone out of range. influences: a literal K to unroll, or
+    0 for any K."""
     if not isinstance(influences, types.IntegerLiteral):
         return None  # numba retries with the literal's own type
     unrolled = influences.literal_value
@@ -228,13 +238,18 @@ def _skin_block(typingctx, vertices, normals, indices, weights, bones, positions
     def codegen(context, builder, signature, arguments):
         arrays = _Arrays(context, builder, signature, arguments)
         first, stop = arguments[7], arguments[8]
-        flag = cgutils.alloca_once_value(builder, _int(0))
-        with cgutils.for_range(builder, arrays.frames) as frame:
-            with cgutils.for_range(builder, builder.sub(stop, first)) as vertex:
-                outside = _skin_vertex(builder, arrays, builder.add(first, vertex.index),
-                                       frame.index, unrolled, builder.load(flag))
-                builder.store(outside, flag)
-        return builder.load(flag)
+        bad = builder.icmp_unsigned(">=", _largest_index(builder, arrays, first, stop),
+                                    arrays.bone_count)
+        with builder.if_then(builder.not_(bad), likely=True):
+            # One vertex loop with normals and one without, chosen once per block.
+            with builder.if_else(arrays.with_normals, likely=True) as (normals, plain):
+                for branch, with_normals in ((normals, True), (plain, False)):
+                    with branch:
+                        with cgutils.for_range(builder, arrays.frames) as frame:
+                            with cgutils.for_range(builder, builder.sub(stop, first)) as vertex:
+                                _skin_vertex(builder, arrays, builder.add(first, vertex.index),
+                                             frame.index, unrolled, with_normals)
+        return builder.zext(bad, _I64)
 
     return signature, codegen
 
@@ -243,8 +258,8 @@ def _lbs_blocks(vertices, normals, indices, weights, bones, positions, skinned):
     """vertices (V, 3), normals (V, 3) or (0, 3), indices and weights (V, K), bones
     (F, B, 4, 4) from ``column_bones`` -> positions and skinned (F, V, 3) (or (F, 0, 3)),
     in parallel blocks of BLOCK vertices. Returns the number of blocks with a bone index
-    out of range. K = 4 and 8 (the usual counts) run with the slot loop unrolled, ~25%
-    faster than the loop."""
+    out of range (those are left unwritten). K = 4 and 8 (the usual counts) run with the
+    slot loop unrolled, ~25% faster than the loop."""
     count, influences = indices.shape
     bad = 0
     for block in numba.prange((count + BLOCK - 1) // BLOCK):
