@@ -56,3 +56,12 @@ def arm_rig():
     import skincli
 
     return skincli.load(ARM)
+
+
+@pytest.fixture(autouse=True)
+def _loud_by_default(monkeypatch):
+    """`skincli -q ...` run in-process sets progress's quiet flag for the whole process;
+    every test starts with it off, so none depends on which tests ran before it."""
+    from skincli import progress
+
+    monkeypatch.setattr(progress, "_quiet", False)
