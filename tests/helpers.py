@@ -89,3 +89,18 @@ def plan_for(rig, times, size=(64, 48), mode="skin", animation=0, skinning="lbs"
                     mesh=mode != "skeleton")
     poser = Poser(rig, posing, len(np.atleast_1d(times)))
     return poser, plan_render(poser, np.asarray(times, float), look, style, keep=keep)
+
+
+def run_quiet(capsys, *args):
+    """``skincli -q ARGS`` in-process: (exit status, what it wrote to stderr)."""
+    from skincli.cli import main
+
+    status = main(["-q", *[str(a) for a in args]])
+    return status, capsys.readouterr().err
+
+
+def read_png(path) -> np.ndarray:
+    """(H, W, 3) uint8 pixels of a PNG."""
+    from PIL import Image
+
+    return np.asarray(Image.open(path).convert("RGB"))

@@ -10,6 +10,7 @@ from skincli import colormap
 from skincli.cli import main
 from skincli.render.compose import label_height
 from tests.conftest import ARM, CAT, ROOT
+from tests.helpers import read_png
 
 TWIST = ROOT / "assets" / "twist"
 PANEL = (160, 120)
@@ -28,12 +29,6 @@ def twist():
 def cli(capsys, *args):
     status = main([str(a) for a in args])
     return status, capsys.readouterr().err
-
-
-def read_png(path):
-    from PIL import Image
-
-    return np.asarray(Image.open(path).convert("RGB"))
 
 
 def foreground(image, tolerance=12):

@@ -9,6 +9,7 @@ import pytest
 from skincli.cli import main
 from skincli.render.burnin import Burnin, check_label, line_height
 from tests.conftest import CAT
+from tests.helpers import read_png, run_quiet as run
 
 SIZE = (160, 120)
 LOOK = ("--size", f"{SIZE[0]}x{SIZE[1]}", "--backend", "osmesa")
@@ -20,17 +21,6 @@ WALK = Burnin(rig="cat", clip="walk", method="lbs", rate=24.0, method_label="LBS
 def cat():
     if not CAT.is_dir():
         pytest.skip("assets/cat is not built")
-
-
-def run(capsys, *args):
-    status = main(["-q", *[str(a) for a in args]])
-    return status, capsys.readouterr().err
-
-
-def read_png(path):
-    from PIL import Image
-
-    return np.asarray(Image.open(path).convert("RGB"))
 
 
 def frames_of(folder, count):

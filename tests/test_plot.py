@@ -13,10 +13,9 @@ import pytest
 
 import skincli
 from skincli import quat
-from skincli.cli import main
 from skincli.curves import clip_curves, euler_xyz, sample_times
 from tests.conftest import CAT, ROOT
-from tests.helpers import quat_to_matrix_reference
+from tests.helpers import quat_to_matrix_reference, run_quiet as run
 
 pytest.importorskip("matplotlib")
 JOINT = "back_left_upper"
@@ -27,11 +26,6 @@ def cat():
     if not CAT.is_dir():
         pytest.skip("assets/cat is not built")
     return skincli.load(CAT)
-
-
-def run(capsys, *args):
-    status = main(["-q", *[str(a) for a in args]])
-    return status, capsys.readouterr().err
 
 
 def angle_between(a, b) -> float:

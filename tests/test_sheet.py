@@ -6,9 +6,9 @@ outputs are usage errors."""
 import numpy as np
 import pytest
 
-from skincli.cli import main
 from skincli.render.compose import edge_fade, label_height
 from tests.conftest import CAT, ROOT
+from tests.helpers import read_png, run_quiet as run
 
 TWIST = ROOT / "assets" / "twist"
 CELL = (120, 100)
@@ -20,17 +20,6 @@ PICTURE = (CELL[0], CELL[1] - label_height(CELL[1]))
 def cat():
     if not CAT.is_dir():
         pytest.skip("assets/cat is not built")
-
-
-def run(capsys, *args):
-    status = main(["-q", *[str(a) for a in args]])
-    return status, capsys.readouterr().err
-
-
-def read_png(path):
-    from PIL import Image
-
-    return np.asarray(Image.open(path).convert("RGB"))
 
 
 def cell(sheet, row, column, left=0):
