@@ -10,7 +10,8 @@ matrices as vectors: a bone is stored column-major and padded to 4x4 (``column_b
 so one influence is a broadcast of its weight and 2 fused multiply-adds over 8 float32
 lanes (4 over 4 float64 lanes), then a position is c0 px + c1 py + c2 pz + c3 on the
 (x, y, z, pad) lanes of the columns. The frame loop runs outside the vertex loop (inside
-it LLVM hoisted every frame's loads and spilled them), and K = 4 and 8 are unrolled.
+it LLVM hoisted every frame's loads and spilled them), K = 4 and 8 are unrolled, and
+those unrolled kernels skin four vertices side by side (``GROUP``).
 
 The same bits as the scalar formula it replaced, on every x86-64 CPU: each lane holds
 one output coordinate and goes through the same operations in the same order as
@@ -20,7 +21,8 @@ ny ny)); n / |n| as n (1 / |n|)). Lanes never mix, so the vector width (AVX2,
 AVX-512 or SSE) cannot change a result, and ``llvm.fma`` is fused on every target (a
 CPU without FMA computes it exactly in software), where fast-math contraction would
 depend on the CPU. Results are in the vertex dtype; float64 weights with float32
-vertices are rounded to float32 on loading.
+vertices are rounded to float32 on loading, float32 weights with float64 vertices
+widened (exactly).
 
 A block of vertices with a slot whose index lies outside 0..B-1 is not skinned at all
 (the kernel never reads past the bones) and sets the flag the kernel returns; the
@@ -40,6 +42,10 @@ from numba.extending import intrinsic
 # Vertices a parallel task skins (all frames), so a thread's indices and weights stay in
 # its cache across the frames of a chunk.
 BLOCK = 512
+# Vertices skinned side by side in the unrolled kernels: one vertex's blend is a chain of
+# K dependent fused multiply-adds, so one at a time waits on their latency; four
+# independent chains keep the FMA units busy (single core, AMD EPYC: ~85 -> ~115 M/s).
+GROUP = 4
 _I32, _I64 = ir.IntType(32), ir.IntType(64)
 
 
@@ -141,8 +147,10 @@ def _influence(builder, arrays, slot, frame_bones, accumulators):
     raw = _load(builder, a.indices, slot)
     bone = builder.zext(raw, _I64) if a.unsigned else builder.sext(raw, _I64)
     weight = _load(builder, a.weights, slot)
-    if a.weight != a.real:
+    if a.weight == ir.DoubleType() and a.real == ir.FloatType():
         weight = builder.fptrunc(weight, a.real)
+    elif a.weight != a.real:
+        weight = builder.fpext(weight, a.real)  # exact: float32 weights, float64 vertices
     weights = _splat(builder, weight, a.lanes)
     start = builder.mul(builder.add(frame_bones, bone), _int(16))
     return [_fma(builder, weights,
@@ -194,17 +202,38 @@ def _unit(builder, arrays, vector):
     return builder.fmul(vector, _splat(builder, scale, 4))
 
 
-def _skin_vertex(builder, arrays, vertex, frame, influences, normals):
-    """Position (and with ``normals`` the normal) of one vertex in one frame, written."""
+def _skin_vertices(builder, arrays, first, count, frame, influences, normals):
+    """Positions (and with ``normals`` the normals) of vertices first..first+count-1 in
+    one frame, written. Every result is computed before the first store: LLVM cannot
+    move a load of the bones above a store it cannot prove apart from them, so this is
+    what lets the vertices' independent chains of fused multiply-adds overlap."""
     a = arrays
-    columns = _blend(builder, a, vertex, frame, influences)
-    source = builder.mul(vertex, _int(3))
-    target = builder.mul(builder.add(builder.mul(frame, a.vertex_count), vertex), _int(3))
-    position = builder.fadd(_linear(builder, columns, a.vertices, source), columns[3])
-    _store3(builder, position, a.positions, target)
-    if normals:
-        normal = _unit(builder, a, _linear(builder, columns, a.normals, source))
-        _store3(builder, normal, a.skinned, target)
+    results = []
+    for vertex in (builder.add(first, _int(i)) for i in range(count)):
+        columns = _blend(builder, a, vertex, frame, influences)
+        source = builder.mul(vertex, _int(3))
+        target = builder.mul(builder.add(builder.mul(frame, a.vertex_count), vertex), _int(3))
+        position = builder.fadd(_linear(builder, columns, a.vertices, source), columns[3])
+        normal = _unit(builder, a, _linear(builder, columns, a.normals, source)) if normals else None
+        results.append((target, position, normal))
+    for target, position, normal in results:
+        _store3(builder, position, a.positions, target)
+        if normal is not None:
+            _store3(builder, normal, a.skinned, target)
+
+
+def _skin_range(builder, arrays, first, stop, frame, influences, normals):
+    """Vertices first..stop-1 in one frame: GROUP at a time while GROUP remain (with the
+    slots unrolled), then one at a time."""
+    group = GROUP if influences else 1
+    groups = builder.udiv(builder.sub(stop, first), _int(group))
+    with cgutils.for_range(builder, groups) as loop:
+        start = builder.add(first, builder.mul(loop.index, _int(group)))
+        _skin_vertices(builder, arrays, start, group, frame, influences, normals)
+    rest = builder.add(first, builder.mul(groups, _int(group)))
+    with cgutils.for_range(builder, builder.sub(stop, rest)) as loop:
+        _skin_vertices(builder, arrays, builder.add(rest, loop.index), 1, frame, influences,
+                       normals)
 
 
 def _largest_index(builder, arrays, first, stop):
@@ -246,9 +275,8 @@ def _skin_block(typingctx, vertices, normals, indices, weights, bones, positions
                 for branch, with_normals in ((normals, True), (plain, False)):
                     with branch:
                         with cgutils.for_range(builder, arrays.frames) as frame:
-                            with cgutils.for_range(builder, builder.sub(stop, first)) as vertex:
-                                _skin_vertex(builder, arrays, builder.add(first, vertex.index),
-                                             frame.index, unrolled, with_normals)
+                            _skin_range(builder, arrays, first, stop, frame.index, unrolled,
+                                        with_normals)
         return builder.zext(bad, _I64)
 
     return signature, codegen

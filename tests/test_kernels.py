@@ -92,6 +92,39 @@ def test_float32_kernel_with_compact_arrays_agrees_to_1e4_relative(seed, influen
     np.testing.assert_allclose(skinned, expected_normals, rtol=1e-4, atol=1e-4)
 
 
+@pytest.mark.parametrize("vertex_dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("weight_dtype", [np.float32, np.float64])
+def test_any_pairing_of_vertex_and_weight_dtypes_skins_as_exact_weights_in_the_vertex_dtype(
+        vertex_dtype, weight_dtype):
+    # float32 weights beside float64 vertices (compact_influences' default dtype with a
+    # float64 mesh) once failed to compile; widening a float32 is exact, narrowing rounds.
+    rng = np.random.default_rng(21)
+    vertices, normals, indices, weights, matrices = random_rig(rng, 300, 4, 12, (2,))
+    vertices, normals = vertices.astype(vertex_dtype), normals.astype(vertex_dtype)
+    given = weights.astype(weight_dtype)
+    positions, skinned = kernels.linear_blend(vertices, normals, indices, given, matrices)
+    assert positions.dtype == skinned.dtype == vertex_dtype
+    exact = kernels.linear_blend(vertices, normals, indices, given.astype(vertex_dtype), matrices)
+    assert positions.tobytes() == exact[0].tobytes() and skinned.tobytes() == exact[1].tobytes()
+
+
+@pytest.mark.parametrize("influences", [3, 4, 8])
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_each_vertex_gets_the_same_bits_wherever_it_falls_in_the_kernels_groups(influences, dtype):
+    # The kernel skins vertices side by side in groups and parallel blocks; a vertex's
+    # result must not depend on its neighbours, so shifting the array by one to three
+    # vertices (every position in a group of four, across a block edge) changes nothing.
+    rng = np.random.default_rng(22)
+    vertices, normals, indices, weights, matrices = random_rig(rng, 1031, influences, 20, (2,))
+    vertices, normals = vertices.astype(dtype), normals.astype(dtype)
+    whole = kernels.linear_blend(vertices, normals, indices, weights, matrices)
+    for shift in (1, 2, 3, 517):
+        part = kernels.linear_blend(vertices[shift:], normals[shift:], indices[shift:],
+                                    weights[shift:], matrices)
+        assert part[0].tobytes() == whole[0][:, shift:].tobytes()
+        assert part[1].tobytes() == whole[1][:, shift:].tobytes()
+
+
 def test_zero_weight_slots_contribute_nothing():
     rng = np.random.default_rng(7)
     vertices, normals, indices, weights, matrices = random_rig(rng, 200, 2, 10)
