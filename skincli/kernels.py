@@ -160,15 +160,15 @@ def _kernels():
     return _compiled or None
 
 
-def numba_jit():
-    """A decorator compiling a kernel of another module (parallel, cached in skincli's
-    cache folder, IEEE arithmetic), or None without numba. Such a kernel loops with its
-    module's ``_prange``, set to numba.prange before it is compiled."""
+def numba_jit(parallel: bool = True):
+    """A decorator compiling a kernel of another module (parallel unless told, cached
+    in skincli's cache folder, IEEE arithmetic), or None without numba. A parallel
+    kernel loops with its module's ``_prange``, set to numba.prange before it is compiled."""
     if _kernels() is None:
         return None
     import numba
 
-    return numba.njit(parallel=True, cache=_use_skincli_cache(numba), nogil=True,
+    return numba.njit(parallel=parallel, cache=_use_skincli_cache(numba), nogil=True,
                       error_model="numpy", fastmath=False)
 
 

@@ -563,6 +563,28 @@ def test_ground_shadow_lies_under_low_points_along_the_slant():
     assert above_reach.max() == 0
 
 
+def test_the_compiled_shadow_blur_gives_numpys_bytes_and_a_gaussian(monkeypatch):
+    pytest.importorskip("numba")
+    rng = np.random.default_rng(5)
+    for shape in [(128, 48), (3, 200), (1, 1)]:
+        field = rng.random(shape) ** 3
+        for sigma in (1.0, 3.5):
+            compiled = shadow._blur(field, sigma)
+            with monkeypatch.context() as patch:
+                patch.setattr(shadow, "_compiled", lambda: None)
+                plain = shadow._blur(field, sigma)
+            assert compiled.tobytes() == plain.tobytes()
+    # Independently: one lit cell far from the edges spreads as the sampled Gaussian,
+    # its total kept.
+    spot = np.zeros((41, 41))
+    spot[20, 20] = 1.0
+    blurred = shadow._blur(spot, 3.5)
+    taps = np.exp(-0.5 * (np.arange(-9, 10) / 3.5) ** 2)
+    taps /= taps.sum()
+    np.testing.assert_allclose(blurred[11:30, 11:30], np.outer(taps, taps), atol=1e-15)
+    assert blurred.sum() == pytest.approx(1.0, abs=1e-12)
+
+
 def test_surface_samples_lie_on_the_mesh_spread_by_area():
     vertices = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [10, 0, 0], [11, 0, 0], [10, 3, 0]], float)
     faces = np.array([[0, 1, 2], [3, 4, 5]])
