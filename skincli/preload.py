@@ -21,9 +21,9 @@ def _load() -> None:
         importlib.import_module("skincli.render.pyrender_ext")  # only once pyrender is bound
     except Exception:
         pass
-    # The compiled skinning kernel and FXAA, loaded from numba's cache (not run: no
-    # thread pool starts here): ~0.7 s each worker would otherwise spend on its own.
-    for module in ("skincli.kernels", "skincli.render.fxaa"):
+    # The compiled skinning kernel, FXAA and shadow blur, loaded from numba's cache (not
+    # run: no thread pool starts here): ~0.7 s each worker would otherwise spend on its own.
+    for module in ("skincli.kernels", "skincli.render.fxaa", "skincli.render.shadow"):
         try:
             importlib.import_module(module).warm_up()
         except Exception:

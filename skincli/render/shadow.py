@@ -155,6 +155,17 @@ def _compiled():
     return _kernel or None
 
 
+def warm_up() -> None:
+    """Load the compiled blur from numba's disk cache now, without running it (the fork
+    server's preload, so that workers start with it)."""
+    kernel = _compiled()
+    if kernel is not None:
+        import numba
+
+        real = numba.typeof(np.empty((2, 2)))
+        kernel.compile((real, numba.typeof(np.empty(3)), real, real))
+
+
 def grid_step(scale: float) -> float:
     """A round grid spacing (1, 2 or 5 times a power of ten) near an eighth of the rig."""
     target = scale / 8
