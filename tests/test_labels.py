@@ -74,7 +74,7 @@ def test_part_labels_are_the_argmax_of_densely_interpolated_weights():
     face = rng.integers(0, 200, count)
     bary = rng.dirichlet(np.ones(3), count)
     hits = labels.SurfaceHits(np.zeros(count, int), np.arange(count), face, np.ones(count),
-                              np.zeros((count, 2)), np.zeros((200, 12)))
+                              np.zeros((count, 2)), face, np.zeros((200, 8)))
     hits.barycentric = lambda pixels=slice(None): bary[pixels]  # the hits, given directly
     parts = labels.part_image(hits, table, (1, count))[0]
     dense = np.zeros((60, 7))

@@ -74,15 +74,16 @@ class SurfaceHits:
     face: np.ndarray
     depth: np.ndarray
     rays: np.ndarray      # (P, 2) the ray directions' x and y (z = 1)
-    planes: np.ndarray    # (F, 12) per face: n, n.a, e2 x n / |n|^2, its .a, n x e1 / |n|^2, its .a
+    slot: np.ndarray      # (P,) the hit face's row in ``coordinates``
+    coordinates: np.ndarray  # (S, 8) per face hit: e2 x n / |n|^2, its .a, n x e1 / |n|^2, its .a
 
     def barycentric(self, pixels=slice(None)) -> np.ndarray:
         """(P', 3) barycentric coordinates of the hits at ``pixels`` (indices into P),
         each in [0, 1], summing to 1."""
-        table, x, y = self.planes[self.face[pixels]], self.rays[pixels, 0], self.rays[pixels, 1]
+        table, x, y = self.coordinates[self.slot[pixels]], self.rays[pixels, 0], self.rays[pixels, 1]
         depth = self.depth[pixels]
-        u = depth * (table[:, 4] * x + table[:, 5] * y + table[:, 6]) - table[:, 7]
-        v = depth * (table[:, 8] * x + table[:, 9] * y + table[:, 10]) - table[:, 11]
+        u = depth * (table[:, 0] * x + table[:, 1] * y + table[:, 2]) - table[:, 3]
+        v = depth * (table[:, 4] * x + table[:, 5] * y + table[:, 6]) - table[:, 7]
         # GL decides coverage at the pixel centre with its own rounding: a hit a hair
         # outside the triangle is moved onto its edge.
         coordinates = np.clip(np.stack([1.0 - u - v, u, v], axis=-1), 0.0, None)
@@ -99,21 +100,36 @@ def surface_hits(face_ids: np.ndarray, camera_positions: np.ndarray, faces: np.n
     Per triangle (corner a, edges e1, e2, normal n = e1 x e2) the ray t d, d = (x, y, 1),
     meets the plane at t = n.a / n.d: the depth, since d's z is 1. The hit a + u e1 + v e2
     has u = (x - a).(e2 x n) / |n|^2 and v = (x - a).(n x e1) / |n|^2: those vectors are
-    made once per triangle, leaving a few products a pixel."""
+    made once per triangle hit (typically under half the mesh's), leaving a few
+    products a pixel."""
     rows, cols = np.nonzero(face_ids >= 0)
     face = face_ids[rows, cols]
-    a, b, c = (camera_positions[faces[:, k]] for k in range(3))
+    seen = np.zeros(len(faces), dtype=bool)
+    seen[face] = True
+    hit_faces = np.flatnonzero(seen)
+    slot = np.empty(len(faces), dtype=np.intp)
+    slot[hit_faces] = np.arange(len(hit_faces))
+    slot = slot[face]
+    corners = faces[hit_faces]
+    a, b, c = (camera_positions[corners[:, k]] for k in range(3))
     edge1, edge2 = b - a, c - a
     normal = np.cross(edge1, edge2)
     area2 = np.maximum(dot(normal, normal), 1e-300)[:, None]
     to_u, to_v = np.cross(edge2, normal) / area2, np.cross(normal, edge1) / area2
-    planes = np.column_stack([normal, dot(normal, a), to_u, dot(to_u, a), to_v, dot(to_v, a)])
-    rays = np.column_stack([(cols + 0.5 - K[0, 2]) / K[0, 0], (rows + 0.5 - K[1, 2]) / K[1, 1]])
-    plane = planes[face, :4]
+    # Separate tables, each gathered whole: a row gather is several times faster than
+    # one that also slices columns.
+    plane = np.empty((len(hit_faces), 4))
+    plane[:, :3], plane[:, 3] = normal, dot(normal, a)
+    coordinates = np.empty((len(hit_faces), 8))
+    coordinates[:, :3], coordinates[:, 3] = to_u, dot(to_u, a)
+    coordinates[:, 4:7], coordinates[:, 7] = to_v, dot(to_v, a)
+    rays = np.empty((len(face), 2))
+    rays[:, 0], rays[:, 1] = (cols + 0.5 - K[0, 2]) / K[0, 0], (rows + 0.5 - K[1, 2]) / K[1, 1]
+    plane = plane[slot]
     facing = plane[:, 0] * rays[:, 0] + plane[:, 1] * rays[:, 1] + plane[:, 2]
     # A triangle seen edge-on covers a pixel only by rounding; its plane is then the ray's.
     facing = np.where(np.abs(facing) < 1e-300, 1e-300, facing)
-    return SurfaceHits(rows, cols, face, plane[:, 3] / facing, rays, planes)
+    return SurfaceHits(rows, cols, face, plane[:, 3] / facing, rays, slot, coordinates)
 
 
 def depth_image(hits: SurfaceHits, shape: tuple[int, int]) -> np.ndarray:
