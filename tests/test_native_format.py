@@ -11,14 +11,18 @@ import json
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 import skincli
 from skincli.cli import main
 from skincli.errors import SkincliError
 from skincli.formats.native import read_skeleton, save_rig
+from skincli.formats.obj import _read_any, _read_regular, read_obj
+from skincli.formats.text import read_text
 from skincli.model import Clip, Mesh, Skeleton, Skin
 from skincli.rig import Rig
-from tests.conftest import ARM
+from tests.conftest import ARM, CAT
 from tests.helpers import trs_matrix
 
 SKEL_HEADER = "skincli-skeleton 1\n"
@@ -433,6 +437,170 @@ def test_an_obj_without_faces_is_an_error(tmp_path):
     from skincli.formats.obj import read_obj
 
     assert error_of(read_obj, path).code == "MESH_EMPTY"
+
+
+# read_obj reads a regular file with regexes and numpy (_read_regular) and any other with
+# the line-by-line parser (_read_any): the two give the same mesh, bit for bit, and every
+# error still comes from the full parser.
+
+def assert_same_mesh(a: Mesh, b: Mesh):
+    for name in ("vertices", "faces", "normals"):
+        x, y = getattr(a, name), getattr(b, name)
+        assert (x.dtype, x.shape, x.tobytes()) == (y.dtype, y.shape, y.tobytes()), name
+    assert a.uv is b.uv is None and a.colors is b.colors is None and a.morphs is b.morphs is None
+    assert [(g.start, g.stop, g.double_sided) for g in a.groups] == [
+        (g.start, g.stop, g.double_sided) for g in b.groups]
+
+
+def assert_fast_path_agrees(text: str):
+    fast = _read_regular(text)
+    assert fast is not None, "the fast path declined a regular file"
+    assert_same_mesh(fast, _read_any(text, "m.obj"))
+
+
+def test_obj_fast_path_reads_the_cat_as_the_full_parser_does():
+    text = read_text(CAT / "cat.obj")
+    assert_fast_path_agrees(text)
+    assert_same_mesh(read_obj(CAT / "cat.obj"), _read_any(text, "m.obj"))
+
+
+TETRA = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\n"
+VT = "vt 0 0\nvt 1 0\nvt 0 1\n"
+REGULAR_OBJS = {
+    "v": TETRA + "f 1 2 3\nf 1 3 4\nf 1 4 2\n",
+    "v, vn lines unused": TETRA + "vn 0 0 1\nf 1 2 3\nf 1 3 4\n",
+    "v/vt": TETRA + VT + "f 1/1 2/2 3/3\nf 1/1 3/3 4/2\n",
+    "v//vn, one normal a vertex": TETRA + "vn 0 0 1\nvn 0 1 0\nvn 1 0 0\nvn 0 0 2\n"
+                                  "f 1//1 2//2 3//3\nf 1//1 3//3 4//4\n",
+    "v//vn, two normals on vertex 1": TETRA + "vn 0 0 1\nvn 0 1 0\nf 1//1 2//1 3//1\nf 1//2 3//2 4//2\n",
+    "v//vn, a zero and an infinite normal": TETRA + "vn 0 0 0\nvn 1e999 0 0\n"
+                                            "f 1//1 2//2 3//2\nf 1//1 3//2 4//2\n",
+    "v/vt/vn": TETRA + VT + "vn 0 0 1\nf 1/1/1 2/2/1 3/3/1\nf 1/1/1 3/3/1 4/2/1\n",
+    "comments, statements and blank lines": "# made by hand\nmtllib m.mtl\no thing\n\ng part one\n"
+        "s off\nusemtl red # a comment\n  # indented\n\t\nl 1 2\np 3\nvt#\n" + TETRA + "#\no\n"
+        "s 1\nf 1/1 2/1 3/1\n\n",
+    "faces before vertices, leading zeros": "f 001 2 3\nf 1 03 4\n" + TETRA,
+    "CRLF, tabs, exponents, no final newline": "v\t1e-3  +.5 5.\r\nv -0 1E+2 0.000 \r\n"
+        "v 2.5e+10\t-7E-300 .25\r\nf 1 2 3\t\r\nf 3 2 1",
+}
+
+
+@pytest.mark.parametrize("text", REGULAR_OBJS.values(), ids=REGULAR_OBJS.keys())
+def test_obj_fast_path_reads_regular_files_as_the_full_parser_does(text):
+    assert_fast_path_agrees(text)
+
+
+BASE = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvn 0 0 1\n"  # the next line is line 6
+DECLINED_OBJS = {  # text, (code, place) of the full parser's error or None: it reads them
+    "a quad": (BASE + "v 1 1 0\nf 1 2 4 3\n", None),
+    "a negative index": (BASE + "f -3 -2 -1\n", None),
+    "mixed corner forms": (BASE + "f 1//1 2//1 3//1\nf 1 2 3\n", None),
+    "mixed forms in a face": (BASE + "f 1//1 2 3\n", None),
+    "a comment after a face": (BASE + "f 1 2 3 # one\n", None),
+    "an indented vertex": (" " + BASE + "f 1 2 3\n", None),
+    "a fourth number": (BASE.replace("v 0 1 0", "v 0 1 0 1") + "f 1 2 3\n", None),
+    "an unknown statement": (BASE + "curv 0 1 1 2\nf 1 2 3\n", None),
+    "a line break in a comment": (BASE + "# note\x0bv 5 5 5\nf 1 2 3\n", None),
+    "a lone carriage return": (BASE + "f 1 2 3\rf 3 2 1\n", None),
+    "nan": (BASE.replace("v 1 0 0", "v nan 0 0") + "f 1 2 3\n", ("ACCESSOR_NON_FINITE", "line 2")),
+    "inf": (BASE.replace("v 1 0 0", "v 0 -inf 0") + "f 1 2 3\n", ("ACCESSOR_NON_FINITE", "line 2")),
+    "a number that overflows": (BASE.replace("v 1 0 0", "v 1e999 0 0") + "f 1 2 3\n",
+                                ("ACCESSOR_NON_FINITE", "line 2")),
+    "a number too large": (BASE.replace("v 1 0 0", "v 1e101 0 0") + "f 1 2 3\n",
+                           ("ACCESSOR_NON_FINITE", "line 2")),
+    "an underscore": (BASE.replace("v 1 0 0", "v 1_0 0 0") + "f 1 2 3\n", ("MESH_SYNTAX", "line 2")),
+    "two numbers": (BASE.replace("v 1 0 0", "v 1 0") + "f 1 2 3\n", ("MESH_SYNTAX", "line 2")),
+    "a vertex out of range": (BASE + "f 1 2 4\n", ("MESH_INDEX_OOB", "line 6")),
+    "index 0": (BASE + "f 0 1 2\n", ("MESH_SYNTAX", "line 6")),
+    "an 11-digit index": (BASE + "f 1 2 30000000000\n", ("MESH_SYNTAX", "line 6")),
+    "a texture out of range": (BASE + "f 1/1 2/2 3/1\n", ("MESH_INDEX_OOB", "line 6")),
+    "a normal out of range": (BASE + "f 1//1 2//1 3//2\n", ("MESH_INDEX_OOB", "line 6")),
+    "no faces": (BASE, ("MESH_EMPTY", None)),
+}
+
+
+@pytest.mark.parametrize("text, error", DECLINED_OBJS.values(), ids=DECLINED_OBJS.keys())
+def test_obj_fast_path_declines_irregular_files_and_errors_stay_the_full_parsers(tmp_path, text,
+                                                                                 error):
+    assert _read_regular(text) is None
+    path = tmp_path / "m.obj"
+    path.write_bytes(text.encode())
+    if error is None:
+        assert_same_mesh(read_obj(path), _read_any(text, path))
+    else:
+        got = error_of(read_obj, path)
+        assert (got.code, got.finding.place) == error
+        assert got.finding == error_of(_read_any, text, path).finding
+
+
+def test_an_out_of_range_index_in_a_regular_obj_names_its_line(tmp_path):
+    lines = read_text(CAT / "cat.obj").splitlines()
+    line_no = max(i for i, line in enumerate(lines, start=1) if line.startswith("f "))
+    lines[line_no - 1] = "f 1//1 2//2 99999//3"
+    path = tmp_path / "m.obj"
+    path.write_text("\n".join(lines) + "\n")
+    error = error_of(read_obj, path)
+    assert (error.code, error.finding.place) == ("MESH_INDEX_OOB", f"line {line_no}")
+    assert error.finding.message == "face uses a vertex that does not exist (the file has 11356 v lines)"
+
+
+CORNER_KINDS = {"1": ("v",), "1/1": ("v", "vt"), "1//1": ("v", "vn"), "1/1/1": ("v", "vt", "vn")}
+SKIPPED_LINES = ["", "   ", "#", "# a comment", "\t# indented", "o thing", "o", "g a b", "s 1", "s off",
+                 "usemtl red", "mtllib m.mtl", "l 1 2", "p 1", "vt", "vt 0.5 0.5 # uv"]
+NUMBER_FORMS = [repr, "{:.3f}".format, "{:.6e}".format, "{:g}".format, "{:E}".format,
+                lambda x: repr(x).replace("0.", ".", 1) if abs(x) < 1 else repr(x)]
+
+
+@st.composite
+def regular_objs(draw):
+    """A random regular OBJ: triangles of one corner form over a few vertices, numbers
+    written several ways, separators, skipped lines and line ends varied, lines shuffled."""
+    form = draw(st.sampled_from(sorted(CORNER_KINDS)))
+    counts = {kind: draw(st.integers(3 if kind == "v" else int(kind in CORNER_KINDS[form]), 6))
+              for kind in ("v", "vt", "vn")}
+    gap = draw(st.sampled_from([" ", "  ", "\t", " \t"]))
+    coordinate = st.floats(-1e30, 1e30) | st.sampled_from([0.0, -0.0, 1.0, 0.5])
+
+    def xyz(kind):
+        return kind + gap + gap.join(draw(st.sampled_from(NUMBER_FORMS))(draw(coordinate))
+                                     for _ in range(3))
+
+    def corner():
+        numbers = [str(draw(st.integers(1, counts[kind]))) for kind in CORNER_KINDS[form]]
+        return "//".join(numbers) if form == "1//1" else "/".join(numbers)
+
+    lines = [xyz("v") for _ in range(counts["v"])] + [xyz("vn") for _ in range(counts["vn"])]
+    lines += ["vt 0 0"] * counts["vt"] + [
+        "f" + gap + gap.join(corner() for _ in range(3)) for _ in range(draw(st.integers(1, 6)))]
+    lines += draw(st.lists(st.sampled_from(SKIPPED_LINES), max_size=4))
+    newline = draw(st.sampled_from(["\n", "\r\n"]))
+    return newline.join(draw(st.permutations(lines))) + draw(st.sampled_from(["", newline]))
+
+
+@given(regular_objs())
+def test_obj_fast_path_agrees_with_the_full_parser_on_random_regular_files(text):
+    assert_fast_path_agrees(text)
+
+
+IRREGULAR_LINES = ["f 1 2 3 4", "f -1 -2 -3", "f 1 2 99", "f 0 1 2", "f 1/1 2/1 3/1",
+                   "f 1//1 2//1 3//1", "f 1/1/1 2/1/1 3/1/1", "f 1 2 3", "f 1 2 3 # c", "v nan 0 0",
+                   "v 1e999 0 0", "vn inf 0 0", "v 1 2", "v 1_0 0 0", " v 0 0 0", "v 0 0 0 1",
+                   "v\u00a00 0 0", "# x\x0bv 0 0 0", "# x\u2028f 1 2 3", "vt", "curv 1 2"]
+
+
+@given(regular_objs(), st.sampled_from(IRREGULAR_LINES), st.integers(0, 40), st.booleans())
+def test_obj_fast_path_never_disagrees_with_the_full_parser(text, line, at, replace):
+    lines = text.split("\n")
+    lines[at % len(lines): at % len(lines) + replace] = [line]
+    text = "\n".join(lines)
+    fast = _read_regular(text)
+    try:
+        full = _read_any(text, "m.obj")
+    except SkincliError:
+        assert fast is None
+    else:
+        if fast is not None:
+            assert_same_mesh(fast, full)
 
 
 def test_inspect_json_lists_notes_with_their_severity(tmp_path, capsys):

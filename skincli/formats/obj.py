@@ -6,9 +6,15 @@ computed from the faces. ``vt`` lines are counted (a corner's texture index must
 one) but texture coordinates are not kept. Every other statement (``mtllib``,
 ``usemtl``, ``o``, ``g``, ``s``, ``l``, ...) is ignored: a native mesh is one material,
 drawn double-sided (OBJ has no such flag).
+
+A regular file (exactly three numbers on each ``v``/``vn`` line, triangles all of one
+corner form, positive indices) is read with whole-text regexes and numpy, to the same
+mesh; any other file goes to the line-by-line parser, so every error comes from it.
 """
 
 from __future__ import annotations
+
+import re
 
 import numpy as np
 
@@ -21,8 +27,74 @@ MAX_ELEMENTS = 2**27
 NO_INDEX = -(2**62)  # a corner without a texture or normal index ("v" or "v/vt")
 
 
+# The fast path's grammar. Each pattern takes one whole line, from the "\n" before it (the
+# text is "\n" + file) to the next, and no two take the same line, so a file is regular
+# when their matches add up to its lines. Other line breaks, which the full parser's
+# splitlines() also splits at, are in no pattern: a file with one is declined.
+_NUMBER = r"[-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?"  # no inf, nan or 1_0
+_INDEX = r"[0-9]{1,10}"  # 0 and too large ones fail the range check: declined
+_REST = r"[^\n\r\x0b\x0c\x1c-\x1e\x85\u2028\u2029]*"
+_END = r"[ \t]*(?=\n|\Z)"
+_XYZ = rf"[ \t]+({_NUMBER}[ \t]+{_NUMBER}[ \t]+{_NUMBER}){_END}"  # a 4th number: declined
+_V_LINE = re.compile(rf"\nv{_XYZ}")
+_VN_LINE = re.compile(rf"\nvn{_XYZ}")
+_VT_LINE = re.compile(rf"\nvt(?:[ \t#]{_REST})?(?=\n|\Z)")
+# Blank lines, comments and statements the full parser ignores too.
+_SKIPPED_LINE = re.compile(rf"\n[ \t]*(?:#{_REST}|(?:mtllib|usemtl|o|g|s|l|p)(?:[ \t#]{_REST})?)?"
+                           r"(?=\n|\Z)")
+_FIRST_CORNER = re.compile(r"\nf[ \t]+([0-9/]+)")
+# A corner's form, its numbers written 1 -> the kinds of line they index.
+_CORNER_FORMS = {"1": ("v",), "1/1": ("v", "vt"), "1//1": ("v", "vn"), "1/1/1": ("v", "vt", "vn")}
+
+
+def _face_line(form: str) -> re.Pattern:
+    corner = form.replace("1", _INDEX)
+    return re.compile(rf"\nf[ \t]+({corner}[ \t]+{corner}[ \t]+{corner}){_END}")
+
+
+_F_LINES = {form: _face_line(form) for form in _CORNER_FORMS}  # triangles only: a quad declines
+
+
 def read_obj(path) -> Mesh:
     text = read_text(path)
+    mesh = _read_regular(text)
+    return mesh if mesh is not None else _read_any(text, path)
+
+
+def _read_regular(text: str) -> Mesh | None:
+    """The mesh of a regular file, the one the full parser reads; None for any other file
+    (including every one with an error, which the full parser then reports)."""
+    text = "\n" + (text.replace("\r\n", "\n") if "\r" in text else text)
+    first = _FIRST_CORNER.search(text)
+    form = re.sub("[0-9]+", "1", first.group(1)) if first else None
+    if form not in _CORNER_FORMS:
+        return None
+    v, vn, f = (p.findall(text) for p in (_V_LINE, _VN_LINE, _F_LINES[form]))
+    counts = {"v": len(v), "vt": len(_VT_LINE.findall(text)), "vn": len(vn)}
+    lines = len(v) + len(vn) + counts["vt"] + len(f) + len(_SKIPPED_LINE.findall(text))
+    if lines != text.count("\n") or not v or not f or max(len(v), len(f)) > MAX_ELEMENTS:
+        return None
+    vertices = _numbers(v, np.float64).reshape(-1, 3)
+    if not np.all(np.abs(vertices) <= validate.MAX_MAGNITUDE):  # 1e999 (inf), 1e101: errors
+        return None
+    slots = _CORNER_FORMS[form]
+    indices = _numbers(f, np.int64).reshape(len(f), 3, len(slots)) - 1
+    corners = dict(zip(slots, np.moveaxis(indices, 2, 0)))
+    if any(c.min() < 0 or c.max() >= counts[kind] for kind, c in corners.items()):
+        return None
+    faces = np.ascontiguousarray(corners["v"])
+    face_normals = corners.get("vn", np.full(faces.shape, NO_INDEX, np.int64))
+    normals = _numbers(vn, np.float64).reshape(-1, 3)
+    return Mesh(vertices, faces.astype(np.int32), _normals(vertices, faces, normals, face_normals))
+
+
+def _numbers(fields: list[str], dtype) -> np.ndarray:
+    # np.array of str parses each with float() / int(): the full parser's values, bit for bit
+    return np.array(" ".join(fields).replace("/", " ").split(), dtype=dtype)
+
+
+def _read_any(text: str, path) -> Mesh:
+    """Any file the format allows; for any other, the error naming its line."""
     counts = {"v": 0, "vt": 0, "vn": 0}
     positions, normals, faces = [], [], []
     corners = {"vt": [], "vn": []}  # per triangle: the corners' vt / vn indices or NO_INDEX
@@ -115,7 +187,7 @@ def _index(word: str, count: int) -> int:
 
 def _normals(vertices, faces, normals, face_normals):
     """Per-vertex normals from vn when they are consistent, else from the geometry."""
-    if normals and face_normals.min() >= 0:
+    if len(normals) and face_normals.min() >= 0:
         per_vertex = np.full(len(vertices), -1, np.int64)
         per_vertex[faces.ravel()] = face_normals.ravel()
         consistent = np.array_equal(per_vertex[faces.ravel()], face_normals.ravel())
