@@ -17,10 +17,10 @@ The same bits as the scalar formula it replaced, on every x86-64 CPU: each lane 
 one output coordinate and goes through the same operations in the same order as
 before (the influences accumulated in slot order from +0 with one fused multiply-add
 each; x = fma(m02, pz, fma(m00, px, m01 py)) + m03; |n|² = fma(nz, nz, fma(nx, nx,
-ny ny)); n / |n| as n (1 / |n|)). Lanes never mix, so the vector width (AVX2,
-AVX-512 or SSE) cannot change a result, and ``llvm.fma`` is fused on every target (a
-CPU without FMA computes it exactly in software), where fast-math contraction would
-depend on the CPU. Results are in the vertex dtype; float64 weights with float32
+ny ny)); n / |n| as n (1 / |n|), a group's lengths in one vector). Lanes never mix,
+so the vector width (AVX2, AVX-512 or SSE) cannot change a result, and ``llvm.fma`` is
+fused on every target (a CPU without FMA computes it exactly in software), where
+fast-math contraction would depend on the CPU. Results are in the vertex dtype; float64 weights with float32
 vertices are rounded to float32 on loading, float32 weights with float64 vertices
 widened (exactly).
 
@@ -192,14 +192,26 @@ def _linear(builder, columns, pointer, index):
     return _fma(builder, columns[2], z, _fma(builder, columns[0], x, builder.fmul(columns[1], y)))
 
 
-def _unit(builder, arrays, vector):
-    """vector (1 / |vector|), or vector itself where its length is 0 or NaN."""
-    x, y, z = (builder.extract_element(vector, _lane(j)) for j in range(3))
+def _units(builder, arrays, vectors):
+    """Each vector (1 / |vector|), or the vector itself where its length is 0 or NaN.
+    The lengths of all the vectors are one vector (a lane each), so one square root and
+    one division serve a group: lane by lane the scalar formula's operations, the same bits."""
+    count = len(vectors)
+    kind = ir.VectorType(arrays.real, count)
+
+    def gathered(j):
+        lanes = ir.Constant(kind, ir.Undefined)
+        for i, vector in enumerate(vectors):
+            lanes = builder.insert_element(lanes, builder.extract_element(vector, _lane(j)), _lane(i))
+        return lanes
+
+    x, y, z = (gathered(j) for j in range(3))
     length = _call(builder, "sqrt", _fma(builder, z, z, _fma(builder, x, x, builder.fmul(y, y))))
-    one = ir.Constant(arrays.real, 1.0)
-    positive = builder.fcmp_ordered(">", length, ir.Constant(arrays.real, 0.0))
+    one = _splat(builder, ir.Constant(arrays.real, 1.0), count)
+    positive = builder.fcmp_ordered(">", length, ir.Constant(kind, None))
     scale = builder.select(positive, builder.fdiv(one, length), one)
-    return builder.fmul(vector, _splat(builder, scale, 4))
+    return [builder.fmul(vector, _splat(builder, builder.extract_element(scale, _lane(i)), 4))
+            for i, vector in enumerate(vectors)]
 
 
 def _skin_vertices(builder, arrays, first, count, frame, influences, normals):
@@ -208,17 +220,18 @@ def _skin_vertices(builder, arrays, first, count, frame, influences, normals):
     move a load of the bones above a store it cannot prove apart from them, so this is
     what lets the vertices' independent chains of fused multiply-adds overlap."""
     a = arrays
-    results = []
+    targets, positions, directions = [], [], []
     for vertex in (builder.add(first, _int(i)) for i in range(count)):
         columns = _blend(builder, a, vertex, frame, influences)
         source = builder.mul(vertex, _int(3))
-        target = builder.mul(builder.add(builder.mul(frame, a.vertex_count), vertex), _int(3))
-        position = builder.fadd(_linear(builder, columns, a.vertices, source), columns[3])
-        normal = _unit(builder, a, _linear(builder, columns, a.normals, source)) if normals else None
-        results.append((target, position, normal))
-    for target, position, normal in results:
+        targets.append(builder.mul(builder.add(builder.mul(frame, a.vertex_count), vertex), _int(3)))
+        positions.append(builder.fadd(_linear(builder, columns, a.vertices, source), columns[3]))
+        if normals:
+            directions.append(_linear(builder, columns, a.normals, source))
+    for target, position in zip(targets, positions):
         _store3(builder, position, a.positions, target)
-        if normal is not None:
+    if normals:
+        for target, normal in zip(targets, _units(builder, a, directions)):
             _store3(builder, normal, a.skinned, target)
 
 
