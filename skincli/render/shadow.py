@@ -1,4 +1,4 @@
-"""The floor and its soft shadow, in pure numpy: a shadow straight down (slanted away
+"""The floor and its soft shadow, in numpy: a shadow straight down (slanted away
 from the key light) as product viewers draw it, and the faded grid floor.
 
     grid = ShadowGrid.around(bounds, scale, slant)   # the floor area, once per clip
