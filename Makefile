@@ -24,8 +24,10 @@ $(BIN)/skincli: pyproject.toml constraints.txt
 	$(BIN)/pip install -q -c constraints.txt -e ".[$(EXTRAS)]"
 	@touch $@
 
+# The 15 slowest tests are listed after each run: the whole suite should stay under 10
+# minutes on a 2-core machine.
 test:
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest --durations=15
 
 test-fast:
 	$(BIN)/python -m pytest -x -m "not slow"
