@@ -69,12 +69,16 @@ def mesh_report(rig: Rig) -> dict:
     shape = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False, validate=False)
     low, high = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
     watertight = bool(shape.is_watertight)
+    # A closed but flat surface has volume 0, and trimesh divides by it for the centre of
+    # mass it computes alongside: numpy's warning would be all the user sees of that.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        volume = round(float(shape.volume), 9) if watertight else None
     return {"present": True, "vertices": mesh.vertex_count, "triangles": len(mesh.faces),
             "bounding_box": {"min": low.round(6).tolist(), "max": high.round(6).tolist(),
                              "size": (high - low).round(6).tolist()},
             "watertight": watertight, "winding_consistent": bool(shape.is_winding_consistent),
             "components": int(shape.body_count),
-            "volume": round(float(shape.volume), 9) if watertight else None,
+            "volume": volume,
             "materials": len(mesh.groups), "textured": any(g.texture is not None for g in mesh.groups),
             "morph_targets": _morph_report(mesh.morphs)}
 

@@ -59,3 +59,20 @@ def test_missing_rig_is_one_line_error_without_traceback(tmp_path):
 def test_unknown_subject_is_a_usage_error():
     result = run("inspect", "bones", str(ARM))
     assert result.returncode == 2
+
+
+def test_a_closed_surface_without_volume_is_reported_without_a_numpy_warning():
+    import warnings
+
+    from skincli import diagnose
+    from skincli.model import Mesh, vertex_normals
+
+    # A tetrahedron squashed flat: closed (every edge shared by two faces), volume 0.
+    vertices = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0.25, 0.25, 0]])
+    faces = np.array([[0, 2, 1], [0, 1, 3], [1, 2, 3], [2, 0, 3]], dtype=np.int32)
+    rig = skincli.load(ARM)
+    rig.mesh = Mesh(vertices, faces, vertex_normals(vertices, faces))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        report = diagnose.mesh_report(rig)
+    assert report["watertight"] and report["volume"] == 0
