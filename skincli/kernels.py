@@ -184,16 +184,17 @@ def warm_up() -> None:
     load also imports its own support (scipy's BLAS among it), ~0.7 s in all. The fork
     server does this once, so each rendering worker it forks starts with it loaded."""
     compiled = _kernels()
-    if not compiled:
-        return
+    if compiled:
+        load_compiled(compiled["lbs"], (np.float64, 2), (np.float64, 2), (np.uint8, 2),
+                      (np.float64, 2), (np.float64, 4), (np.float64, 3), (np.float64, 3))
+
+
+def load_compiled(kernel, *arguments) -> None:
+    """Compile ``kernel`` (a numba dispatcher), or load it from the disk cache, for
+    C-contiguous array arguments given as (dtype, ndim) pairs, without running it."""
     import numba
 
-    def array(dtype, ndim):
-        return numba.typeof(np.empty((1,) * ndim, dtype))
-
-    real, index = array(np.float64, 2), array(np.uint8, 2)
-    compiled["lbs"].compile((real, real, index, real, array(np.float64, 4), array(np.float64, 3),
-                             array(np.float64, 3)))
+    kernel.compile(tuple(numba.typeof(np.empty((2,) * ndim, dtype)) for dtype, ndim in arguments))
 
 
 def _use_skincli_cache(numba) -> bool:

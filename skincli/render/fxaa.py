@@ -194,16 +194,11 @@ def warm_up() -> None:
     """Load the compiled filter for RGB pictures from numba's disk cache now, without
     running it (the fork server's preload, so that workers start with it)."""
     kernel = _compiled()
-    if kernel is None:
-        return
-    import numba
+    if kernel is not None:
+        from ..kernels import load_compiled
 
-    def array(dtype, ndim):
-        return numba.typeof(np.empty((2,) * ndim, dtype))
-
-    picture = array(np.uint8, 3)
-    kernel.compile((picture, picture, array(np.float32, 2), array(np.uint8, 2),
-                    array(np.bool_, 2), array(np.uint8, 1), array(np.float32, 1)))
+        load_compiled(kernel, (np.uint8, 3), (np.uint8, 3), (np.float32, 2), (np.uint8, 2),
+                      (np.bool_, 2), (np.uint8, 1), (np.float32, 1))
 
 
 def fxaa_compiled(image: np.ndarray, in_place: bool = False) -> np.ndarray | None:

@@ -160,10 +160,9 @@ def warm_up() -> None:
     server's preload, so that workers start with it)."""
     kernel = _compiled()
     if kernel is not None:
-        import numba
+        from ..kernels import load_compiled
 
-        real = numba.typeof(np.empty((2, 2)))
-        kernel.compile((real, numba.typeof(np.empty(3)), real, real))
+        load_compiled(kernel, (np.float64, 2), (np.float64, 1), (np.float64, 2), (np.float64, 2))
 
 
 def grid_step(scale: float) -> float:
