@@ -107,9 +107,9 @@ def surface_hits(face_ids: np.ndarray, camera_positions: np.ndarray, faces: np.n
     seen = np.zeros(len(faces), dtype=bool)
     seen[face] = True
     hit_faces = np.flatnonzero(seen)
-    slot = np.empty(len(faces), dtype=np.intp)
-    slot[hit_faces] = np.arange(len(hit_faces))
-    slot = slot[face]
+    row_of_face = np.empty(len(faces), dtype=np.intp)
+    row_of_face[hit_faces] = np.arange(len(hit_faces))
+    slot = row_of_face[face]
     corners = faces[hit_faces]
     a, b, c = (camera_positions[corners[:, k]] for k in range(3))
     edge1, edge2 = b - a, c - a
