@@ -54,7 +54,7 @@ def numba_target() -> dict:
     except ImportError:
         return {}
     features = llvm.get_host_cpu_features()
-    return {"cpu_name": os.environ.get("NUMBA_CPU_NAME") or llvm.get_host_cpu_name(),
+    return {"cpu_name": os.environ.get("NUMBA_CPU_NAME") or cpu_target(),
             "vector_features": [f for f in VECTOR_FEATURES if features.get(f)]}
 
 
