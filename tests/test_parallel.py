@@ -95,7 +95,7 @@ def test_pool_runs_tasks_and_reports_errors_as_data():
     assert "parallel_tasks.py" in error.trace
 
 
-def test_a_worker_forked_with_numba_loaded_can_still_compile():
+def test_a_worker_forked_with_numba_loaded_can_still_compile(tmp_path):
     """The fork server preloads numba; a worker given its share of threads
     (NUMBA_NUM_THREADS) must still compile a kernel, as it does when the disk cache is
     cold (numba re-reads the variable then and refused the changed value)."""
@@ -110,13 +110,10 @@ def test_a_worker_forked_with_numba_loaded_can_still_compile():
               "        while not outcomes:\n"
               "            outcomes = pool.wait(1.0)\n"
               "    print(outcomes[0].status, outcomes[0].value)\n")
-    path = ROOT / "tests" / f"_compile_in_worker_{uuid.uuid4().hex}.py"
+    path = tmp_path / "compile_in_worker.py"
     path.write_text(script)
-    try:
-        result = subprocess.run([sys.executable, str(path)], capture_output=True, text=True,
-                                cwd=ROOT, timeout=300, env={**os.environ, "PYTHONPATH": str(ROOT)})
-    finally:
-        path.unlink(missing_ok=True)
+    result = subprocess.run([sys.executable, str(path)], capture_output=True, text=True,
+                            cwd=ROOT, timeout=300, env={**os.environ, "PYTHONPATH": str(ROOT)})
     assert result.returncode == 0, result.stderr
     status, value = result.stdout.split(maxsplit=1)
     assert status == "done", value
