@@ -1,23 +1,30 @@
-"""Every broken input in tests/data/bad/ (see its manifest.json, written by make_bad.py)
-through the real entry point: `skincli inspect --check --json` must report the case's
-code, severity and place; `skincli export` must exit 1 with one line naming the file
-(no traceback) and leave the output folder as it was; warnings must be printed once
-and refused under --strict. In process, reading any of them stays within a few MB:
-declared sizes are refused before anything is allocated."""
+"""Every broken input in tests/data/bad/ (see its manifest.json, written by make_bad.py):
+`skincli inspect --check --json` must report the case's code, severity and place;
+`skincli export` must exit 1 with one line naming the file (no traceback) and leave the
+output folder as it was; warnings must be printed once and refused under --strict. The
+cases run through ``cli.main`` in this process (as the entry point calls it: a few
+hundred subprocesses took minutes); a sample of every kind runs through the real
+command too and must say the same bytes. In process, reading any of them stays within a
+few MB: declared sizes are refused before anything is allocated."""
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import os
 import subprocess
 import sys
 import tracemalloc
-from concurrent.futures import ThreadPoolExecutor
+import warnings
+from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import skincli
+from skincli.cli import main
 from skincli.errors import SkincliError
 from tests.conftest import ARM, ROOT
 
@@ -45,31 +52,63 @@ def run(*args) -> subprocess.CompletedProcess:
                           timeout=120, env={**os.environ, "PYTHONWARNINGS": "error::RuntimeWarning"})
 
 
+@dataclass
+class Ran:
+    returncode: int
+    stdout: str
+    stderr: str
+
+
+def run_here(*args) -> Ran:
+    """`skincli ARGS` through ``main`` in this process, its output captured; a numpy
+    RuntimeWarning is an error, as ``run`` makes it in the command."""
+    out, err = io.StringIO(), io.StringIO()
+    with warnings.catch_warnings(), contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        warnings.simplefilter("error", RuntimeWarning)
+        status = main([str(arg) for arg in args])
+    return Ran(status, out.getvalue(), err.getvalue())
+
+
 def place_matches(reported, expected) -> bool:
     """An expected place is the reported one or its start ("line 23" of "line 23 column 4")."""
     return expected is None or reported == expected or (reported or "").startswith(expected + " ")
 
 
+def case_runs(entry, root: Path, runner) -> dict:
+    """One case's runs: {run name: (result, its output folder or None)}; the export runs
+    start from a folder holding an earlier export."""
+    rig = rig_arguments(entry)
+    runs = {"check": (["inspect", "--check", "--json", *rig], None)}
+    for name, strict in (("export", []), ("strict", ["--strict"])):
+        if name == "strict" and entry["severity"] not in ("warning", "note"):
+            continue
+        out = root / entry["file"] / name
+        out.mkdir(parents=True)
+        (out / "out.npz").write_bytes(PREVIOUS)
+        runs[name] = ([*strict, "export", *rig, "--times", "0", "-o", str(out / "out.npz")], out)
+    return {name: (runner(*args), out) for name, (args, out) in runs.items()}
+
+
 @pytest.fixture(scope="module")
 def results(tmp_path_factory):
-    """Every case's runs, two at a time: {file: {run name: (CompletedProcess, out folder)}}."""
+    """Every case's runs in this process: {file: {run name: (result, out folder)}}."""
     root = tmp_path_factory.mktemp("bad")
+    return {entry["file"]: case_runs(entry, root, run_here) for entry in MANIFEST}
 
-    def cases(entry):
-        rig = rig_arguments(entry)
-        folder = root / entry["file"]
-        runs = {"check": (["inspect", "--check", "--json", *rig], None)}
-        for name, strict in (("export", []), ("strict", ["--strict"])):
-            if name == "strict" and entry["severity"] not in ("warning", "note"):
-                continue
-            out = folder / name
-            out.mkdir(parents=True)
-            (out / "out.npz").write_bytes(PREVIOUS)
-            runs[name] = ([*strict, "export", *rig, "--times", "0", "-o", str(out / "out.npz")], out)
-        return entry["file"], {name: (run(*args), out) for name, (args, out) in runs.items()}
 
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        return dict(pool.map(cases, MANIFEST))
+def sample(entries) -> list:
+    """The first case of each severity, and the first error of each kind of file."""
+    chosen = {}
+    for entry in entries:
+        kinds = [entry["severity"]]
+        if entry["severity"] == "error":
+            kinds.append(Path(entry["file"]).suffix)
+        for kind in kinds:
+            chosen.setdefault(kind, entry)
+    return list({entry["file"]: entry for entry in chosen.values()}.values())
+
+
+SAMPLE = sample(MANIFEST)
 
 
 def ids(entries):
@@ -113,7 +152,6 @@ def untouched(out: Path) -> None:
     assert (out / "out.npz").read_bytes() == PREVIOUS
 
 
-@pytest.mark.slow  # about 250 runs of the command, two at a time
 @pytest.mark.parametrize("entry", ERRORS, ids=ids(ERRORS))
 def test_inspect_check_reports_the_error_as_a_finding(results, entry):
     result, _ = results[entry["file"]]["check"]
@@ -127,7 +165,6 @@ def test_inspect_check_reports_the_error_as_a_finding(results, entry):
     assert place_matches(errors[0]["place"], entry["place"]), errors[0]
 
 
-@pytest.mark.slow  # about 250 runs of the command, two at a time
 @pytest.mark.parametrize("entry", ERRORS, ids=ids(ERRORS))
 def test_export_refuses_with_one_line_and_writes_nothing(results, entry):
     result, out = results[entry["file"]]["export"]
@@ -137,7 +174,6 @@ def test_export_refuses_with_one_line_and_writes_nothing(results, entry):
     untouched(out)
 
 
-@pytest.mark.slow  # about 250 runs of the command, two at a time
 @pytest.mark.parametrize("entry", WARNINGS, ids=ids(WARNINGS))
 def test_warnings_are_listed_printed_once_and_refused_under_strict(results, entry):
     runs = results[entry["file"]]
@@ -159,7 +195,6 @@ def test_warnings_are_listed_printed_once_and_refused_under_strict(results, entr
     untouched(out)
 
 
-@pytest.mark.slow  # about 250 runs of the command, two at a time
 @pytest.mark.parametrize("entry", FINE, ids=ids(FINE))
 def test_repairs_that_need_no_word_read_silently(results, entry):
     runs = results[entry["file"]]
@@ -169,7 +204,6 @@ def test_repairs_that_need_no_word_read_silently(results, entry):
     assert exported.returncode == 0 and exported.stderr.strip() == f"wrote {out / 'out.npz'}"
 
 
-@pytest.mark.slow  # about 250 runs of the command, two at a time
 @pytest.mark.parametrize("entry", NOTES, ids=ids(NOTES))
 def test_notes_are_listed_by_check_and_refused_by_nothing(results, entry):
     runs = results[entry["file"]]
@@ -183,9 +217,28 @@ def test_notes_are_listed_by_check_and_refused_by_nothing(results, entry):
         assert result.returncode == 0 and result.stderr.strip() == f"wrote {out / 'out.npz'}"
 
 
-def test_check_prints_a_note_and_says_there_is_no_problem(capsys):
-    from skincli.cli import main
+@pytest.mark.slow  # a subprocess per run
+@pytest.mark.parametrize("entry", SAMPLE, ids=ids(SAMPLE))
+def test_the_command_says_what_main_says_in_process(results, tmp_path, entry):
+    """The real entry point (its own interpreter, warnings as errors) gives the same
+    status, stdout and stderr, and leaves the same files, as the in-process runs."""
+    for name, (command, out) in case_runs(entry, tmp_path, run).items():
+        here, here_out = results[entry["file"]][name]
+        same = [(r.returncode, r.stdout, r.stderr.replace(str(folder), "OUT") if folder else r.stderr)
+                for r, folder in ((command, out), (here, here_out))]
+        assert same[0] == same[1], name
+        if out is not None:
+            assert sorted(os.listdir(out)) == sorted(os.listdir(here_out)) == ["out.npz"]
+            if command.returncode == 0:
+                with np.load(out / "out.npz") as written, np.load(here_out / "out.npz") as there:
+                    assert sorted(written) == sorted(there)
+                    for key in written:
+                        np.testing.assert_array_equal(written[key], there[key])
+            else:
+                assert (out / "out.npz").read_bytes() == PREVIOUS
 
+
+def test_check_prints_a_note_and_says_there_is_no_problem(capsys):
     skeleton = BAD / "skel_child_first.skel"
     status = main(["inspect", "--check", str(ARM), "--skeleton-file", str(skeleton)])
     lines = capsys.readouterr().out.strip().splitlines()
@@ -222,8 +275,6 @@ def test_refused_before_allocating(entry):
 
 
 def test_check_lists_the_warnings_found_before_the_error(capsys):
-    from skincli.cli import main
-
     skeleton, animation = BAD / "skel_quaternion_non_unit.skel", BAD / "anim_nan.anim"
     status = main(["inspect", "--check", "--json", str(ARM), "--skeleton-file", str(skeleton),
                    "--animation-file", str(animation)])
@@ -238,8 +289,6 @@ def test_check_lists_the_warnings_found_before_the_error(capsys):
 
 
 def test_strict_check_lists_the_warnings_and_fails(capsys):
-    from skincli.cli import main
-
     path = BAD / "weights_off_one.gltf"
     status = main(["--strict", "inspect", "--check", "--json", str(path)])
     captured = capsys.readouterr()

@@ -8,14 +8,18 @@ accounts for every job with every output right (bench/batch_simulation.py, small
 from __future__ import annotations
 
 import json
+import operator
 import os
 import shutil
 import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
+from contextlib import contextmanager
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 
@@ -268,6 +272,87 @@ def test_an_external_scheduler_one_retry_budget_versions_and_scheduler_files(tmp
         assert scheduler.allowed_failures() == before
     finally:
         scheduler.close()
+
+
+@contextmanager
+def dask_engine_of_one_worker():
+    """A Dask engine on a local cluster of one worker, the worker's pid, and a task spec
+    whose task returns the spec's key; the worker is let go on leaving."""
+    needs_dask()
+    from skincli import __version__
+    from skincli.batch.dask_engine import DaskEngine
+    from skincli.batch.tasks import TaskSpec
+
+    settings = SimpleNamespace(scheduler=None, scheduler_file=None, quiet=True, debug=False,
+                               workers=1)
+    engine = DaskEngine(settings, None, lambda line: None)
+    spec = TaskSpec("the-job", "rig", "render", None, False, "", "", None, __version__, None)
+    (address, pid), = engine.client.run(os.getpid).items()
+    try:
+        yield engine, address, pid, spec
+    finally:
+        try:
+            os.kill(pid, signal.SIGCONT)
+        except ProcessLookupError:  # restarting the worker ended it
+            pass
+        engine.close(True)
+
+
+JOB_KEY = operator.attrgetter("key")  # as run_task calls it, function(spec): the spec's key
+
+
+def engine_results(engine, count: int, seconds: float = 120) -> list:
+    """The next ``count`` outcomes of an engine, in a thread so that an engine blocked
+    on a stopped worker fails the test instead of hanging it."""
+    finished = []
+
+    def collect():
+        while len(finished) < count:
+            finished.extend(engine.wait(0.5))
+
+    thread = threading.Thread(target=collect, daemon=True)
+    thread.start()
+    thread.join(seconds)
+    assert not thread.is_alive(), f"no outcome within {seconds} s: the engine waits on a stopped worker"
+    return finished
+
+
+@pytest.mark.slow
+def test_a_worker_stopped_before_it_starts_its_task_is_timed_out_and_restarted():
+    """A worker stopped (SIGSTOP) while idle is still handed a task by the scheduler, and
+    never says it started it: the task times out once the scheduler has shown it on that
+    worker for its timeout (not after Dask's worker TTL of minutes), the worker is
+    restarted, and the next task runs on the new one."""
+    with dask_engine_of_one_worker() as (engine, address, pid, spec):
+        os.kill(pid, signal.SIGSTOP)
+        engine.submit("held", 2.0, JOB_KEY, spec)
+        (held,) = engine_results(engine, 1, 60)
+        assert held.status == "timeout" and held.worker == address, held
+        assert "timeout of 2 s" in held.value and "never said it started" in held.value
+        engine.submit("next", 60.0, JOB_KEY, spec)
+        (after,) = engine_results(engine, 1)
+        assert (after.status, after.value) == ("done", "the-job"), after
+
+
+@pytest.mark.slow
+def test_a_result_left_on_a_stopped_worker_is_given_up_and_the_worker_restarted(monkeypatch):
+    """The task finished, then its worker stopped before the batch fetched the result
+    (which stays on the worker): the fetch gives up after FETCH_SECONDS instead of
+    waiting for the worker TTL, the task counts as timed out, the worker is restarted."""
+    from skincli.batch import dask_engine
+
+    monkeypatch.setattr(dask_engine, "FETCH_SECONDS", 3.0)
+    with dask_engine_of_one_worker() as (engine, address, pid, spec):
+        engine.submit("finished", 60.0, JOB_KEY, spec)
+        (future,) = engine.futures
+        wait_for(lambda: future.status == "finished", 60, "the task to finish")
+        os.kill(pid, signal.SIGSTOP)
+        (given_up,) = engine_results(engine, 1, 40)
+        assert given_up.status == "timeout" and given_up.worker == address, given_up
+        assert "did not come from its worker within 3 s" in given_up.value and "restarted" in given_up.value
+        engine.submit("next", 60.0, JOB_KEY, spec)
+        (after,) = engine_results(engine, 1)
+        assert (after.status, after.value) == ("done", "the-job"), after
 
 
 # ----------------------------------------------------------------------------------------

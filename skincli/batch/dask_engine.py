@@ -18,6 +18,12 @@ Contract:
   queue; past it the task is cancelled and that worker restarted through its nanny (or,
   without one, removed from the scheduler). A task lost before it started (queued on a
   worker that died) runs again without counting as an attempt.
+- A worker that holds a task and never says it started it (stopped or hung before its
+  event left, or before it took the task) is silent: once the scheduler has shown the
+  task on that worker for longer than its timeout, it is timed out the same way; so is a
+  task whose result stays on a worker that stopped before handing it over (fetching it
+  waits at most ``FETCH_SECONDS``). Without this the batch would wait for Dask's worker
+  TTL (minutes).
 - Dask's log lines go through skincli's: ``--quiet`` shows none, ``--debug`` shows them
   all, otherwise errors only, as ``skincli: dask: ...``.
 - Up to ``IN_FLIGHT_PER_THREAD`` tasks per worker thread (and a few more) are handed
@@ -38,6 +44,8 @@ from .tasks import host
 IN_FLIGHT_PER_THREAD = 2
 IN_FLIGHT_EXTRA = 2
 WATCH_SECONDS = 0.5  # the longest wait between looks at the timeouts
+PROCESSING_SECONDS = 2.0  # the longest wait between asking the scheduler where tasks are
+FETCH_SECONDS = 20.0  # the longest wait for a finished task's result (a few ms normally)
 CONNECT_SECONDS = 30
 
 
@@ -88,6 +96,7 @@ class _Pending:
     def __init__(self, tag, timeout):
         self.tag, self.timeout = tag, timeout
         self.started = None  # time.monotonic() of its start event
+        self.held = None  # time.monotonic() it was first seen on ``worker``, not started
         self.worker, self.host = "", ""
 
 
@@ -106,6 +115,7 @@ class DaskEngine:
         self.futures: dict = {}  # future -> _Pending
         self._by_key: dict = {}  # task key -> _Pending
         self._threads, self._asked = 1, 0.0
+        self._looked = 0.0  # time.monotonic() of the last look at the scheduler's processing
         self.topic = f"skincli-batch-{uuid.uuid4().hex}"
         address = settings.scheduler or dask.config.get("scheduler-address", None)
         self.where = address or settings.scheduler_file
@@ -207,7 +217,11 @@ class DaskEngine:
 
     def _outcome(self, future, pending: _Pending) -> Finished:
         if future.status == "finished":
-            status, value, name, address, seconds = future.result()
+            try:
+                status, value, name, address, seconds = future.result(timeout=FETCH_SECONDS)
+            except TimeoutError:  # its result is on a worker that stopped answering
+                return self._give_up(future, pending, f"its result did not come from its "
+                                     f"worker within {FETCH_SECONDS:g} s")
             return Finished(pending.tag, status, value, name, address, seconds)
         error = future.exception() if future.status == "error" else None
         text = str(error).splitlines()[0] if error is not None and str(error) else ""
@@ -218,29 +232,60 @@ class DaskEngine:
                         pending.host, pending.worker)
 
     def _watch(self) -> list[Finished]:
-        """Give up the tasks past their timeout."""
+        """Give up the tasks past their timeout: from their start, or, never started, from
+        when the scheduler first showed them on the worker that holds them."""
         now = time.monotonic()
+        self._look_for_silent_workers(now)
         late = [(future, pending) for future, pending in self.futures.items()
-                if pending.started is not None and pending.timeout is not None
-                and now - pending.started > pending.timeout]
+                if pending.timeout is not None
+                and now - (pending.started or pending.held or now) > pending.timeout]
         return [self._time_out(future, pending) for future, pending in late]
+
+    def _look_for_silent_workers(self, now: float) -> None:
+        waiting = {key: pending for key, pending in self._by_key.items()
+                   if pending.started is None and pending.timeout is not None}
+        if not waiting or now - self._looked < PROCESSING_SECONDS:
+            return
+        self._looked = now
+        try:
+            processing = self.client.processing()
+        except Exception:  # the scheduler is busy or going: look again next time
+            return
+        for worker, keys in processing.items():
+            for key in keys:
+                pending = waiting.get(key)
+                if pending is not None and pending.started is None and pending.worker != worker:
+                    pending.worker, pending.held = worker, now
 
     def _time_out(self, future, pending: _Pending) -> Finished:
         del self.futures[future]
         self._by_key.pop(future.key, None)
+        silent = "" if pending.started is not None else " (it never said it started: stopped or hung)"
+        return self._give_up(future, pending, f"no result within its timeout of "
+                             f"{pending.timeout:g} s{silent}")
+
+    def _give_up(self, future, pending: _Pending, why: str) -> Finished:
+        """Cancel a task (so Dask does not run it again when its result goes) and restart
+        the worker that holds it: -> its "timeout"."""
+        worker = pending.worker or self._holder(future)
         future.cancel()
         how = "restarted"
         try:
-            self.client.restart_workers([pending.worker], raise_for_error=True)
+            self.client.restart_workers([worker], raise_for_error=True)
         except Exception:  # no nanny, or it could not restart it: the scheduler drops it
             how = "removed from the scheduler"
             try:
-                self.client.run_on_scheduler(_remove_worker, pending.worker)
+                self.client.run_on_scheduler(_remove_worker, worker)
             except Exception:
                 how = "left as it is (it could not be removed)"
-        return Finished(pending.tag, "timeout",
-                        f"no result within its timeout of {pending.timeout:g} s; its worker "
-                        f"{pending.worker} was {how}", pending.host, pending.worker)
+        return Finished(pending.tag, "timeout", f"{why}; its worker {worker} was {how}",
+                        pending.host, worker)
+
+    def _holder(self, future) -> str:
+        try:
+            return next(iter(self.client.who_has([future]).get(future.key, ())), "")
+        except Exception:
+            return ""
 
     def close(self, now: bool = False) -> None:
         if self.client is not None:
