@@ -240,6 +240,38 @@ def test_keypoints_json_has_cocos_fields(tmp_path):
         assert w > 0 and h > 0 and annotation["area"] <= w * h and annotation["iscrowd"] == 0
 
 
+@pytest.mark.parametrize("command, arguments, output", [
+    ("render", ["--skeleton", "--frames", "3:6"], "frames/"),        # lit, FXAA, bones over it
+    ("render", ["--floor", "grid", "--frames", "2", "--antialias", "off"], "f.png"),
+    ("weights", ["--dominant", "--frames", "4"], "f.png"),            # unlit, vertex colours
+])
+def test_faces_labelled_in_the_pictures_pass_are_those_of_a_pass_of_their_own(
+        tmp_path, monkeypatch, command, arguments, output):
+    """Faces read from a second colour target of the picture's own pass (which only the
+    mesh writes, drawn first) give the archives of a pass that draws the mesh alone, and
+    the pictures are the same bytes."""
+    from skincli.render import gl
+
+    label, passes = gl.Renderer.set_face_labels, []
+
+    def labelled(renderer, alongside=True):
+        label(renderer, alongside=passes[-1] == "alongside")
+        assert renderer.faces_alongside == (passes[-1] == "alongside")
+
+    monkeypatch.setattr(gl.Renderer, "set_face_labels", labelled)
+    folders = []
+    for name in ("alongside", "own pass"):
+        passes.append(name)
+        annotations, _ = render(tmp_path, name, *arguments, "--size", "160x120", command=command,
+                                output=output)
+        folders.append(annotations)
+    for kind in ("*.npz", "*.json", "*.png"):  # the annotations; the pictures beside them
+        found = [sorted(p.relative_to(f.parent) for p in f.parent.rglob(kind)) for f in folders]
+        assert found[0] == found[1] and len(found[0]) >= (3 if kind == "*.png" and "3:6" in arguments else 1)
+        for name in found[0]:
+            assert (folders[0].parent / name).read_bytes() == (folders[1].parent / name).read_bytes(), name
+
+
 @pytest.mark.slow
 def test_annotations_are_the_same_files_with_two_jobs(tmp_path):
     """Frames drawn by two worker processes give the bytes of one process's."""

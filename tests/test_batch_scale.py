@@ -317,6 +317,13 @@ def engine_results(engine, count: int, seconds: float = 120) -> list:
     return finished
 
 
+def assert_the_next_task_runs(engine, spec) -> None:
+    """A task after the restart is done, by the new worker."""
+    engine.submit("next", 60.0, JOB_KEY, spec)
+    (after,) = engine_results(engine, 1)
+    assert (after.status, after.value) == ("done", "the-job"), after
+
+
 @pytest.mark.slow
 def test_a_worker_stopped_before_it_starts_its_task_is_timed_out_and_restarted():
     """A worker stopped (SIGSTOP) while idle is still handed a task by the scheduler, and
@@ -329,9 +336,7 @@ def test_a_worker_stopped_before_it_starts_its_task_is_timed_out_and_restarted()
         (held,) = engine_results(engine, 1, 60)
         assert held.status == "timeout" and held.worker == address, held
         assert "timeout of 2 s" in held.value and "never said it started" in held.value
-        engine.submit("next", 60.0, JOB_KEY, spec)
-        (after,) = engine_results(engine, 1)
-        assert (after.status, after.value) == ("done", "the-job"), after
+        assert_the_next_task_runs(engine, spec)
 
 
 @pytest.mark.slow
@@ -350,9 +355,7 @@ def test_a_result_left_on_a_stopped_worker_is_given_up_and_the_worker_restarted(
         (given_up,) = engine_results(engine, 1, 40)
         assert given_up.status == "timeout" and given_up.worker == address, given_up
         assert "did not come from its worker within 3 s" in given_up.value and "restarted" in given_up.value
-        engine.submit("next", 60.0, JOB_KEY, spec)
-        (after,) = engine_results(engine, 1)
-        assert (after.status, after.value) == ("done", "the-job"), after
+        assert_the_next_task_runs(engine, spec)
 
 
 # ----------------------------------------------------------------------------------------

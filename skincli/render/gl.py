@@ -82,6 +82,7 @@ class Renderer:
         self._skeleton = None
         self._shadow = None
         self._samples = None
+        self.faces_alongside = False
 
     # -- set-up ----------------------------------------------------------------------
 
@@ -240,22 +241,37 @@ class Renderer:
 
     # -- the face pass (annotations) ---------------------------------------------------
 
-    def set_face_labels(self) -> None:
-        """Prepare ``draw_faces`` (set_mesh first): the first triangle of each of the
-        mesh's primitives (one per material group)."""
+    def set_face_labels(self, alongside: bool = True) -> None:
+        """Prepare ``draw_faces`` (set_mesh first, before the first draw): the first
+        triangle of each of the mesh's primitives (one per material group).
+
+        alongside: label faces in each ``draw`` itself (a second colour target) rather
+        than in a pass of their own, where that gives the same labels: one sample a
+        pixel (not --antialias msaa) and an opaque mesh, which is then the first thing
+        each pass draws (opaque nodes are drawn in the order added, the mesh first), so
+        what is drawn after it cannot hide a face the mesh alone would show."""
         mesh = self._mesh_source
         if len(mesh.faces) >= (1 << 24) - 1:
             raise SkincliError(f"a mesh of {len(mesh.faces)} faces is too many to label "
                                f"(at most {(1 << 24) - 2})")
         groups = [g for g in mesh.groups if g.stop > g.start]
         self._face_offsets = {id(p): g.start for p, g in zip(self.mesh_geometry.primitives, groups)}
+        renderer = self._offscreen._renderer
+        self.faces_alongside = (alongside and self.antialias != "msaa" and renderer._main_fb is None
+                                and not self._mesh_node.mesh.is_transparent
+                                and self.scene.mesh_nodes[0] is self._mesh_node)
+        renderer.face_offsets = self._face_offsets
+        renderer.faces_alongside = self.faces_alongside
 
     def draw_faces(self) -> np.ndarray:
         """(H, W) int32: the index of the mesh face covering each pixel centre in the last
         ``draw``, -1 where none does. The same mesh, camera and culling, each triangle
-        in a flat colour spelling its index (shaders/faces.frag), nothing else shown."""
+        in a flat colour spelling its index (shaders/faces.frag), nothing else shown:
+        read with the picture when labelled alongside it, else drawn now."""
         from .pyrender_ext import RenderFlags
 
+        if self.faces_alongside:
+            return decode_faces(self._offscreen._renderer.face_codes)
         self._offscreen.make_current()
         nodes = [n for n in self.scene.mesh_nodes if n is not self._mesh_node]
         shown = [n.mesh.is_visible for n in nodes]

@@ -4,7 +4,8 @@
   (the shader cache in ``ProgramCache``): unlit primitives, primitives drawn in front,
   a framebuffer multisampled only when asked, a colour-only read-back, shader programs
   compiled once per renderer, meshes drawn in the order they were added, back faces lit
-  from behind (``TwoSidedProgram``), and a pass that labels pixels with faces;
+  from behind (``TwoSidedProgram``), and pixels labelled with faces, in the lit pass
+  itself or in a pass of their own;
 - ``OffscreenRenderer`` (pyrender.OffscreenRenderer): pyrender's offscreen context
   (OSMesa or EGL) whose renderer is that ``Renderer``, drawn with ``render_offscreen``;
 - ``OrderedScene`` (pyrender.Scene): mesh and light nodes in the order they were added.
@@ -45,6 +46,26 @@ _SHADED_NORMAL = "vec3 n = normalize(get_normal());"
 _FACING_NORMAL = _SHADED_NORMAL + "\n    if (!gl_FrontFacing) n = -n;"
 
 
+# What mesh.frag and flat.frag become when they also label pixels with faces (the define
+# FACE_LABELS, Renderer.faces_alongside): a second output at location 1 takes each
+# triangle's code, spelled as shaders/faces.frag spells it, after pyrender's own main.
+_COLOR_OUTPUT = "out vec4 frag_color;"
+_COLOR_AND_FACE_OUTPUTS = """layout(location = 0) out vec4 frag_color;
+layout(location = 1) out vec4 face_code;
+uniform int face_offset;"""
+_MAIN = "void main()"
+_MAIN_THEN_FACE = """
+void main()
+{
+    shade();
+    int code = gl_PrimitiveID + face_offset + 1;
+    face_code = vec4(float(code & 255), float((code >> 8) & 255), float((code >> 16) & 255),
+                     255.0) / 255.0;
+}
+"""
+FACE_LABELLED_SHADERS = ("mesh.frag", "flat.frag")
+
+
 class TwoSidedProgram(ShaderProgram):
     """pyrender's shader program with one line added to the lit mesh shader: a back
     face is lit with its normal flipped. Only faces of double-sided materials reach the
@@ -54,12 +75,19 @@ class TwoSidedProgram(ShaderProgram):
 
     def _load(self, shader_filename):
         text = super()._load(shader_filename)
-        if os.path.basename(shader_filename) != "mesh.frag":
-            return text
-        if _SHADED_NORMAL not in text:
-            raise RuntimeError("pyrender's mesh.frag has changed: skincli's back-face "
-                               "lighting (pyrender_ext.TwoSidedProgram) must be checked")
-        return text.replace(_SHADED_NORMAL, _FACING_NORMAL)
+        name = os.path.basename(shader_filename)
+        if name == "mesh.frag":
+            if _SHADED_NORMAL not in text:
+                raise RuntimeError("pyrender's mesh.frag has changed: skincli's back-face "
+                                   "lighting (pyrender_ext.TwoSidedProgram) must be checked")
+            text = text.replace(_SHADED_NORMAL, _FACING_NORMAL)
+        if "FACE_LABELS" in self.defines and name in FACE_LABELLED_SHADERS:
+            if text.count(_COLOR_OUTPUT) != 1 or text.count(_MAIN) != 1:
+                raise RuntimeError(f"pyrender's {name} has changed: skincli's face labels "
+                                   "(pyrender_ext.TwoSidedProgram) must be checked")
+            text = text.replace(_COLOR_OUTPUT, _COLOR_AND_FACE_OUTPUTS).replace(_MAIN, "void shade()")
+            text += _MAIN_THEN_FACE
+        return text
 
 # The face pass's shaders (see Renderer.labelling), by absolute path: pyrender's cache
 # joins its shader folder with a name, which leaves an absolute path as it is.
@@ -82,10 +110,13 @@ class ProgramCache(ShaderProgramCache):
         self.hits = self.misses = 0
         # (vertex, fragment) shader files used instead of those asked for, while set.
         self.substitute: tuple[str, str] | None = None
+        self.face_labels = False  # the lit and flat shaders also write face codes
 
     def get_program(self, vertex_shader, fragment_shader, geometry_shader=None, defines=None):
         if self.substitute is not None:
             vertex_shader, fragment_shader = self.substitute
+        elif self.face_labels and fragment_shader in FACE_LABELLED_SHADERS:
+            defines = {**(defines or {}), "FACE_LABELS": 1}
         key = (vertex_shader, fragment_shader, geometry_shader, tuple(sorted((defines or {}).items())))
         if key in self._programs:
             self.hits += 1
@@ -118,6 +149,24 @@ class Renderer(pyrender.renderer.Renderer):
         # the mesh index of their first triangle) are drawn by the face shaders.
         self.face_offsets: dict[int, int] = {}
         self.labelling = False
+        # Or, set before the first render, faces labelled alongside every lit pass: a
+        # second colour target that only those primitives write, read back into
+        # ``face_codes`` (H, W, 4) uint8 with the picture.
+        self.faces_alongside = False
+        self.face_codes: np.ndarray | None = None
+        self._faces_cleared = False
+
+    @property
+    def faces_alongside(self) -> bool:
+        return self._faces_alongside
+
+    @faces_alongside.setter
+    def faces_alongside(self, on: bool) -> None:
+        self._faces_alongside = self._program_cache.face_labels = bool(on)
+
+    def render(self, scene, flags, seg_node_map=None):
+        self._faces_cleared = False
+        return super().render(scene, flags, seg_node_map)
 
     def _get_primitive_program(self, primitive, flags, program_flags):
         if self.labelling and id(primitive) in self.face_offsets:
@@ -145,7 +194,9 @@ class Renderer(pyrender.renderer.Renderer):
                 + [n for n in meshes if n.mesh.is_transparent])
 
     def _bind_and_draw_primitive(self, primitive, pose, program, flags):
-        if self.labelling and id(primitive) in self.face_offsets:
+        if self.faces_alongside:
+            self._write_faces_of(primitive)
+        if (self.labelling or self.faces_alongside) and id(primitive) in self.face_offsets:
             program.set_uniform("face_offset", self.face_offsets[id(primitive)])
         if id(primitive) not in self.in_front:
             return super()._bind_and_draw_primitive(primitive, pose, program, flags)
@@ -157,12 +208,23 @@ class Renderer(pyrender.renderer.Renderer):
         finally:
             GL.glDepthRange(0.0, 1.0)
 
+    def _write_faces_of(self, primitive) -> None:
+        """The face target written by the mesh's primitives alone (the floor, shadow and
+        skeleton change the picture, not the faces); cleared to 0 (no face) before the
+        pass's first draw, as pyrender's clear filled it with the background."""
+        if not self._faces_cleared:
+            GL.glColorMaski(1, GL.GL_TRUE, GL.GL_TRUE, GL.GL_TRUE, GL.GL_TRUE)
+            GL.glClearBufferfv(GL.GL_COLOR, 1, np.zeros(4, np.float32))
+            self._faces_cleared = True
+        written = GL.GL_TRUE if id(primitive) in self.face_offsets else GL.GL_FALSE
+        GL.glColorMaski(1, written, written, written, written)
+
     def _configure_main_framebuffer(self):
         # Made once: skincli never resizes a renderer.
         if self._main_fb is not None:
             return
         width, height = self.viewport_width, self.viewport_height
-        plain = _framebuffer(width, height, 0)
+        plain = _framebuffer(width, height, 0, faces=self.faces_alongside)
         self._main_fb, self._main_cb, self._main_db = plain
         # pyrender always takes 4x multisampling, which llvmpipe shades per sample: twice
         # the time of a plain frame in software (--antialias fxaa filters the plain frame
@@ -183,16 +245,31 @@ class Renderer(pyrender.renderer.Renderer):
             GL.glBlitFramebuffer(0, 0, width, height, 0, 0, width, height,
                                  GL.GL_COLOR_BUFFER_BIT, GL.GL_NEAREST)
         GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, self._main_fb)
+        if self.faces_alongside:
+            GL.glReadBuffer(GL.GL_COLOR_ATTACHMENT1)
+            self.face_codes = _read_pixels(width, height, 4, GL.GL_RGBA)
+            GL.glReadBuffer(GL.GL_COLOR_ATTACHMENT0)
         channels, layout = (4, GL.GL_RGBA) if flags & RenderFlags.RGBA else (3, GL.GL_RGB)
-        buffer = GL.glReadPixels(0, 0, width, height, layout, GL.GL_UNSIGNED_BYTE)
-        color = np.frombuffer(buffer, dtype=np.uint8).reshape(height, width, channels)[::-1]
-        return np.ascontiguousarray(color), None
+        return _read_pixels(width, height, channels, layout), None
 
 
-def _framebuffer(width: int, height: int, samples: int):
-    """(framebuffer, colour, depth) ids: RGBA8 and 24-bit depth, multisampled if asked."""
-    color, depth = GL.glGenRenderbuffers(2)
-    for buffer, layout in ((color, GL.GL_RGBA), (depth, GL.GL_DEPTH_COMPONENT24)):
+def _read_pixels(width: int, height: int, channels: int, layout) -> np.ndarray:
+    """(H, W, channels) uint8 of the read buffer, row 0 at the top."""
+    buffer = GL.glReadPixels(0, 0, width, height, layout, GL.GL_UNSIGNED_BYTE)
+    color = np.frombuffer(buffer, dtype=np.uint8).reshape(height, width, channels)[::-1]
+    return np.ascontiguousarray(color)
+
+
+def _framebuffer(width: int, height: int, samples: int, faces: bool = False):
+    """(framebuffer, colour, depth) ids: RGBA8 and 24-bit depth, multisampled if asked;
+    faces: a second RGBA8 target for face codes (freed with the context)."""
+    layouts = [(GL.GL_RGBA, GL.GL_COLOR_ATTACHMENT0), (GL.GL_DEPTH_COMPONENT24, GL.GL_DEPTH_ATTACHMENT)]
+    if faces:
+        layouts.append((GL.GL_RGBA8, GL.GL_COLOR_ATTACHMENT1))
+    buffers = np.atleast_1d(GL.glGenRenderbuffers(len(layouts)))
+    targets = [(int(buffer), layout, attachment) for buffer, (layout, attachment) in zip(buffers, layouts)]
+    color, depth = targets[0][0], targets[1][0]
+    for buffer, layout, _ in targets:
         GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, buffer)
         if samples:
             GL.glRenderbufferStorageMultisample(GL.GL_RENDERBUFFER, samples, layout, width, height)
@@ -200,10 +277,10 @@ def _framebuffer(width: int, height: int, samples: int):
             GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, layout, width, height)
     framebuffer = GL.glGenFramebuffers(1)
     GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, framebuffer)
-    GL.glFramebufferRenderbuffer(GL.GL_DRAW_FRAMEBUFFER, GL.GL_COLOR_ATTACHMENT0,
-                                 GL.GL_RENDERBUFFER, color)
-    GL.glFramebufferRenderbuffer(GL.GL_DRAW_FRAMEBUFFER, GL.GL_DEPTH_ATTACHMENT,
-                                 GL.GL_RENDERBUFFER, depth)
+    for buffer, _, attachment in targets:
+        GL.glFramebufferRenderbuffer(GL.GL_DRAW_FRAMEBUFFER, attachment, GL.GL_RENDERBUFFER, buffer)
+    if faces:
+        GL.glDrawBuffers(2, [GL.GL_COLOR_ATTACHMENT0, GL.GL_COLOR_ATTACHMENT1])
     return framebuffer, color, depth
 
 
