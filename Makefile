@@ -24,25 +24,30 @@ $(BIN)/skincli: pyproject.toml constraints.txt
 	$(BIN)/pip install -q -c constraints.txt -e ".[$(EXTRAS)]"
 	@touch $@
 
+# One pytest worker per core (pytest-xdist), each taking whole test files, so a file's
+# module fixtures are made once. TEST_WORKERS=0 runs everything in this process.
+TEST_WORKERS ?= auto
+PYTEST := $(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadfile
+
 # The 15 slowest tests are listed after each run: the whole suite should stay under 10
 # minutes on a 2-core machine.
 test:
-	$(BIN)/python -m pytest --durations=15
+	$(PYTEST) --durations=15
 
 test-fast:
-	$(BIN)/python -m pytest -x -m "not slow"
+	$(PYTEST) -x -m "not slow"
 
 # The whole suite three times in a row while another process keeps every core busy:
 # what a shared CI machine does to timing. Any failure stops it.
 test-stress:
-	$(BIN)/python tools/stress.py -- $(BIN)/python -m pytest -p no:cacheprovider
+	$(BIN)/python tools/stress.py -- $(PYTEST) -p no:cacheprovider
 
 # Newest versions the ranges in pyproject.toml allow, the whole suite, then (only if it
 # passed) constraints.txt rewritten with what was tested.
 upgrade-deps:
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q --upgrade --upgrade-strategy eager -e ".[$(EXTRAS)]"
-	$(BIN)/python -m pytest
+	$(PYTEST)
 	@{ sed -n '1,/^pip==/p' constraints.txt | sed '$$d'; \
 	   echo "pip==$$($(BIN)/pip --version | cut -d' ' -f2)"; \
 	   $(BIN)/pip freeze --exclude-editable | grep -v '^#'; } > constraints.txt.new
