@@ -230,8 +230,8 @@ class Renderer:
             points = shadow_points
             if points is None and positions is not None:
                 indices, weights = self._samples
-                # np.take copies the same rows as positions[indices], ~4x faster (1.3 ms
-                # a frame less for the cat's 20,000 points).
+                # np.take copies the same rows as positions[indices], ~4x faster (0.4 ms
+                # against 1.7 for the cat's 20,000 points).
                 points = np.einsum("sk,skd->sd", weights, np.take(positions, indices, axis=0))
             if points is None:
                 points = skeleton_points
