@@ -24,9 +24,11 @@ $(BIN)/skincli: pyproject.toml constraints.txt
 	$(BIN)/pip install -q -c constraints.txt -e ".[$(EXTRAS)]"
 	@touch $@
 
-# One pytest worker per core (pytest-xdist), each taking whole test files, so a file's
-# module fixtures are made once. TEST_WORKERS=0 runs everything in this process.
-TEST_WORKERS ?= auto
+# One pytest worker per CPU this process may use (pytest-xdist; nproc rather than xdist's
+# "auto", which counts physical cores: 1 on a 2-vCPU machine with hyper-threading), each
+# taking whole test files, so a file's module fixtures are made once. TEST_WORKERS=0 runs
+# everything in this process.
+TEST_WORKERS ?= $(shell nproc 2>/dev/null || echo 2)
 PYTEST := $(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadfile
 
 # The 15 slowest tests are listed after each run: the whole suite should stay under 10
