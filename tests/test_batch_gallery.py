@@ -68,12 +68,18 @@ def browser(tmp_path):
 
 def open_page(browser, path: Path) -> None:
     """Load the page, and wait until every image has loaded or failed (the tiles' images
-    load lazily: each is scrolled into view in turn)."""
-    browser.call("Page.navigate", url=path.as_uri())
+    load lazily: each is scrolled into view in turn). The load event alone is not
+    enough: one of the blank page before it may already be waiting, and on the blank
+    page there is no image to wait for."""
+    url = path.as_uri()
+    browser.call("Page.navigate", url=url)
     browser.wait_event("Page.loadEventFired")
     wait_for(lambda: browser.evaluate(
+        f"location.href === {json.dumps(url)} && document.readyState === 'complete' && "
+        "document.images.length === document.querySelectorAll('.tile').length && "
+        "document.images.length > 0 && "
         "[...document.images].every(image => image.scrollIntoView() || image.complete)"),
-        60, "the tiles' images")
+        60, "the page and the tiles' images")
     browser.evaluate("window.scrollTo(0, 0)")
 
 
