@@ -82,7 +82,6 @@ class Renderer:
         self._skeleton = None
         self._shadow = None
         self._samples = None
-        self.faces_alongside = False
 
     # -- set-up ----------------------------------------------------------------------
 
@@ -259,11 +258,15 @@ class Renderer:
         groups = [g for g in mesh.groups if g.stop > g.start]
         self._face_offsets = {id(p): g.start for p, g in zip(self.mesh_geometry.primitives, groups)}
         renderer = self._offscreen._renderer
-        self.faces_alongside = (alongside and self.antialias != "msaa" and renderer._main_fb is None
-                                and not self._mesh_node.mesh.is_transparent
-                                and self.scene.mesh_nodes[0] is self._mesh_node)
         renderer.face_offsets = self._face_offsets
-        renderer.faces_alongside = self.faces_alongside
+        renderer.faces_alongside = (alongside and self.antialias != "msaa" and renderer._main_fb is None
+                                    and not self._mesh_node.mesh.is_transparent
+                                    and self.scene.mesh_nodes[0] is self._mesh_node)
+
+    @property
+    def faces_alongside(self) -> bool:
+        """Whether each ``draw`` labels the faces too (``set_face_labels``)."""
+        return self._offscreen is not None and self._offscreen._renderer.faces_alongside
 
     def draw_faces(self) -> np.ndarray:
         """(H, W) int32: the index of the mesh face covering each pixel centre in the last
