@@ -17,7 +17,6 @@ import subprocess
 import sys
 import tracemalloc
 import warnings
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -52,21 +51,14 @@ def run(*args) -> subprocess.CompletedProcess:
                           timeout=120, env={**os.environ, "PYTHONWARNINGS": "error::RuntimeWarning"})
 
 
-@dataclass
-class Ran:
-    returncode: int
-    stdout: str
-    stderr: str
-
-
-def run_here(*args) -> Ran:
+def run_here(*args) -> subprocess.CompletedProcess:
     """`skincli ARGS` through ``main`` in this process, its output captured; a numpy
     RuntimeWarning is an error, as ``run`` makes it in the command."""
     out, err = io.StringIO(), io.StringIO()
     with warnings.catch_warnings(), contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         warnings.simplefilter("error", RuntimeWarning)
         status = main([str(arg) for arg in args])
-    return Ran(status, out.getvalue(), err.getvalue())
+    return subprocess.CompletedProcess(args, status, out.getvalue(), err.getvalue())
 
 
 def place_matches(reported, expected) -> bool:
