@@ -5,6 +5,7 @@ traceback: until ``cli.main`` installs its own handler, SIGINT and SIGTERM only 
 flag that ``main`` checks first. (The library itself never touches signal handlers.)
 """
 
+import gc
 import signal
 import sys
 
@@ -18,7 +19,12 @@ def _remember(signum, frame):
 def main() -> int:
     from .cli import main as cli_main
 
-    return cli_main()
+    status = cli_main()
+    # Python's last garbage collection at exit walks every object that pyrender, numba and
+    # scipy made: ~0.1 s after a render, for nothing (the process's memory goes with it).
+    # Frozen objects are skipped; atexit handlers still run.
+    gc.freeze()
+    return status
 
 
 # SIGINT first: a process seen to catch SIGTERM (which Python leaves alone) is past this.
