@@ -17,9 +17,11 @@ bounded however long the clip, and yields results in task order.
         for frames in ordered(pool, _render_part, parts, window=4):
             ...
 
-Frames are split at multiples of the skinning chunk (``frames.CHUNK``), so every
-worker poses and skins exactly the batches of frames one process would, and the
-pictures are the same bytes as with ``--jobs 1``.
+A render is split into short parts (``render_parts``: about 8 frames at 640x480), not
+the skinning chunks one process poses at once: the first pictures reach the encoder
+after a part instead of a chunk, and the workers finish within a part of each other. A
+frame's bytes do not depend on the batch it was posed in (``frames``), so the pictures
+are the same bytes as with ``--jobs 1``.
 """
 
 from __future__ import annotations
@@ -42,6 +44,12 @@ PIXEL_SECONDS = 1.5e-7
 PARALLEL_FROM_SECONDS = 3.0
 # Loaded once by the fork server before it forks rendering workers (see the module).
 RENDER_PRELOAD = ("skincli.preload",)
+# A rendering worker's part: about this much estimated work, and no more than
+# PART_BYTES of pictures (what travels back at once). 32-frame parts (one skinning chunk)
+# held back the first pictures ~0.6 s and left one worker idle for up to half a part at
+# the end; at 8 frames a part's message still costs nothing beside its drawing.
+PART_SECONDS = 0.4
+PART_BYTES = 32 * 2**20
 # OBJ text costs ~4 us a vertex per frame to format; .npz and .ply are array copies,
 # cheaper than sending the arrays between processes.
 OBJ_VERTEX_SECONDS = 4e-6
@@ -263,9 +271,38 @@ def _serve(connection, environment) -> None:
             except Exception as error:
                 reply = (tag, "error", TaskError.of(error))
         try:
-            connection.send(reply)
+            _send_reply(connection, reply)
         except (BrokenPipeError, OSError):
             return
+
+
+# A reply's arrays (a part's pictures: megabytes) travel beside its pickle, as they lie in
+# memory (pickle protocol 5's out-of-band buffers): Connection.send would first copy them
+# into one pickled bytes object (~9 ms of a worker's CPU for eight 640x480 frames, against
+# ~1 ms this way), and unpickling would copy them again.
+
+def _send_reply(connection, reply) -> None:
+    import io
+    from multiprocessing.reduction import ForkingPickler
+
+    buffers, head = [], io.BytesIO()
+    # (file, protocol, fix_imports, buffer_callback): ForkingPickler takes them by position.
+    ForkingPickler(head, 5, True, buffers.append).dump(reply)
+    views = [buffer.raw() for buffer in buffers]
+    connection.send((head.getvalue(), [view.nbytes for view in views]))
+    for view in views:
+        connection.send_bytes(view)
+
+
+def _receive_reply(connection):
+    """What ``_send_reply`` sent; its arrays land in writable buffers of their own."""
+    import pickle
+
+    head, sizes = connection.recv()
+    buffers = [bytearray(size) for size in sizes]
+    for buffer in buffers:
+        connection.recv_bytes_into(buffer)
+    return pickle.loads(head, buffers=buffers)
 
 
 def _become_worker(environment: dict) -> None:
@@ -407,7 +444,7 @@ class WorkerPool:
         tag = worker.task
         try:
             if worker.connection.poll():
-                _, status, value = worker.connection.recv()
+                _, status, value = _receive_reply(worker.connection)
                 worker.task = worker.deadline = None
                 return Outcome(tag, status, value)
         except (EOFError, OSError):
@@ -541,13 +578,23 @@ def render_jobs(requested, poser, frame_count: int, size, style) -> int:
 
     width, height = size
     estimate = frame_count * (FRAME_SECONDS + PIXEL_SECONDS * width * height)
-    jobs = choose_jobs(requested, len(frame_parts(frame_count, poser.chunk, 1)), estimate)
+    jobs = choose_jobs(requested, len(render_parts(frame_count, size)), estimate)
     if jobs > 1:
         try:
             pickle.dumps(style)
         except (pickle.PicklingError, AttributeError, TypeError):
             return 1
     return jobs
+
+
+def render_parts(frame_count: int, size, jobs: int = 1) -> list[slice]:
+    """The parts workers render ``frame_count`` frames of ``size`` in: PART_SECONDS
+    of estimated drawing each (PART_BYTES at most), and at least four per process."""
+    width, height = size
+    per_frame = FRAME_SECONDS + PIXEL_SECONDS * width * height
+    frames = min(PART_SECONDS / per_frame, PART_BYTES / (3 * width * height))
+    per_process = frame_count // (4 * max(jobs, 1))
+    return frame_parts(frame_count, 1, frames=max(1, min(int(frames), per_process)))
 
 
 def _render_setup(rig, plan, annotator=None):
@@ -585,7 +632,7 @@ def frames_in_order(poser, plan, jobs: int = 1, annotator=None) -> Iterator:
         else:
             yield from render_annotated(poser, plan, annotator)
         return
-    parts = frame_parts(len(plan), poser.chunk, jobs)
+    parts = render_parts(len(plan), plan.look.size, jobs)
     prepare_render_workers(plan.look.backend)
     with WorkerPool(jobs, _render_setup, (poser.rig, plan, annotator), worker_environment(jobs)) as pool:
         results = ordered(pool, _render_part, parts, window=jobs + 1)

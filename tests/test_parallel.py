@@ -53,6 +53,38 @@ def test_frame_parts_cover_the_frames_in_multiples_of_the_step(count, step, jobs
     assert len(parts) <= max(4 * jobs, 1) + 1
 
 
+@pytest.mark.parametrize("method", ["lbs", "dqs"])
+@pytest.mark.parametrize("frames_in_all", [1, 1000])  # the deformer's numpy path; compiled
+def test_a_frame_is_the_same_bytes_whichever_batch_it_is_posed_in(method, frames_in_all):
+    """Workers render parts that are not the chunks one process poses at once: every
+    frame must come out the same whether posed alone, in odd batches or all together."""
+    from skincli import load
+    from skincli.frames import Poser, Posing
+
+    rig = load(TWIST)
+    poser = Poser(rig, Posing("twist", method=method), frames_in_all)
+    times = np.linspace(0.0, rig.clip("twist").duration, 37)
+    together = poser.frames(times)
+    for size in (1, 5, 8):
+        for start in range(0, len(times), size):
+            batch = poser.frames(times[start:start + size])
+            for name in ("positions", "normals", "joints"):
+                np.testing.assert_array_equal(getattr(batch, name),
+                                              getattr(together, name)[start:start + size])
+
+
+def test_render_parts_are_short_cover_the_frames_and_give_each_process_several():
+    for count, size, jobs in [(241, (640, 480), 2), (20, (640, 480), 2), (1, (64, 48), 2),
+                              (5000, (3840, 2160), 2), (97, (64, 48), 2)]:
+        parts = parallel.render_parts(count, size, jobs)
+        covered = np.concatenate([np.arange(p.start, p.stop) for p in parts])
+        np.testing.assert_array_equal(covered, np.arange(count))
+        longest = max(p.stop - p.start for p in parts)
+        assert longest * 3 * size[0] * size[1] <= max(parallel.PART_BYTES, 3 * size[0] * size[1])
+        assert len(parts) >= min(count, 4 * jobs)
+    assert [p.stop - p.start for p in parallel.render_parts(241, (640, 480), 2)][:2] == [8, 8]
+
+
 def test_auto_uses_one_process_for_short_work_and_explicit_counts_are_capped():
     assert choose_jobs("auto", parts=10, estimated_seconds=0.5) == 1
     assert choose_jobs("auto", parts=10, estimated_seconds=60) == min(parallel.available_cores(), 10)
@@ -66,7 +98,8 @@ def test_auto_renders_long_clips_with_a_worker_per_core(arm_rig):
     poser, _ = plan_for(arm_rig, [0.0], size=(640, 480), animation="bend")
     assert parallel.render_jobs("auto", poser, 2000, (640, 480), Style()) == parallel.available_cores()
     assert parallel.render_jobs("auto", poser, 20, (640, 480), Style()) == 1
-    assert parallel.render_jobs(2, poser, 20, (640, 480), Style()) == 1  # 20 frames: one part
+    assert parallel.render_jobs(2, poser, 20, (640, 480), Style()) == 2
+    assert parallel.render_jobs(2, poser, 1, (640, 480), Style()) == 1  # one frame: one part
 
 
 def test_bad_jobs_values_are_usage_errors(tmp_path, capsys):
@@ -207,8 +240,8 @@ def test_separate_processes_draw_the_same_bytes(shared):
 
 @pytest.mark.slow
 def test_png_frames_with_two_jobs_are_the_bytes_of_one(tmp_path):
-    """The twist rig (1378 vertices) at 64x48: 97 frames in parts of 32, so the worker
-    processes skin the very batches one process does (compiled kernel or numpy alike)."""
+    """The twist rig (1378 vertices) at 64x48: 97 frames, which one process poses in
+    chunks of 32 and the workers in parts of 12 (compiled kernel or numpy alike)."""
     common = [TWIST, "-a", "twist", "--fps", "96", "--size", "64x48", "--skeleton"]
     assert run("render", *common, "--jobs", "1", "-o", f"{tmp_path}/one/") == 0
     assert run("render", *common, "--jobs", "2", "-o", f"{tmp_path}/two/") == 0
