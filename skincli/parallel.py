@@ -124,15 +124,16 @@ def interrupts_deferred():
 
 
 def workers_likely(requested, output) -> bool:
-    """Whether a render asked for ``requested`` jobs into ``output`` will probably use
-    worker processes, known before the rig is read: an explicit count above 1, or
-    "auto" on several cores for anything but one picture (.png). Starting the fork
-    server then lets it load the GL stack and the compiled kernels (~2 s) while this
-    process reads the rig and fits the camera; when "auto" settles on one process after
-    all, the server has only spent the idle core's time."""
-    if requested != "auto":
-        return int(requested) > 1
-    return available_cores() > 1 and not str(output).lower().endswith(".png")
+    """Whether a render asked for ``requested`` jobs into ``output`` will use worker
+    processes, known before the rig is read: an explicit count above 1 (and more than
+    one picture). Starting the fork server then lets it load the GL stack and the
+    compiled kernels (~1 s) while this process reads the rig. "auto" decides once the
+    rig is read (``render_jobs``, ~0.1 s later): a server started for a render that then
+    stays in one process took a core from it for that second (a 9-frame video, 1.71 s
+    against 1.45 s without it)."""
+    if requested == "auto":
+        return False
+    return int(requested) > 1 and not str(output).lower().endswith(".png")
 
 
 def prepare_render_workers(backend: str) -> None:

@@ -259,6 +259,32 @@ def test_mp4_with_two_jobs_has_the_frames_of_one(tmp_path):
     np.testing.assert_array_equal(one, two)  # same pictures in, same encoder settings
 
 
+LEFT_RUNNING = """
+import os, sys
+sys.path.insert(0, {root!r})
+from skincli.cli import main
+from tests.helpers import processes_with_env
+status = main(sys.argv[1:])
+print(status, len(set(processes_with_env(os.environ["SKINCLI_TEST_TAG"])) - {{os.getpid()}}))
+"""
+
+
+@pytest.mark.parametrize("jobs, servers", [("auto", 0), ("2", 1)])
+def test_a_fork_server_runs_only_for_a_render_that_uses_workers(tmp_path, jobs, servers):
+    """auto keeps a short render in this process and starts no fork server, whose loading
+    would take a core from it; an explicit --jobs 2 starts it before the rig is read (it
+    lives until the command exits)."""
+    tag = uuid.uuid4().hex
+    command = [sys.executable, "-c", LEFT_RUNNING.format(root=str(ROOT)), "-q", "render", str(ARM),
+               "-a", "bend", "--fps", "40", "--size", "32x24", "--jobs", jobs,
+               "-o", str(tmp_path / "x.mp4")]
+    result = subprocess.run(command, capture_output=True, text=True, timeout=120,
+                            env={**os.environ, "PYOPENGL_PLATFORM": "osmesa", "SKINCLI_TEST_TAG": tag})
+    status, running = map(int, result.stdout.split())
+    assert status == 0, result.stderr
+    assert min(running, 1) == servers
+
+
 def test_render_progress_still_shows_with_jobs(tmp_path, capsys):
     assert main(["render", str(ARM), "-a", "bend", "--fps", "40", "--size", "32x24", "--jobs", "2",
                  "-o", str(tmp_path / "x.gif")]) == 0
