@@ -571,7 +571,7 @@ def test_the_compiled_shadow_blur_gives_numpys_bytes_and_a_gaussian(monkeypatch)
         for sigma in (1.0, 3.5):
             compiled = shadow._blur(field, sigma)
             with monkeypatch.context() as patch:
-                patch.setattr(shadow, "_compiled", lambda: None)
+                patch.setattr(shadow, "_compiled", lambda: {})
                 plain = shadow._blur(field, sigma)
             assert compiled.tobytes() == plain.tobytes()
     # Independently: one lit cell far from the edges spreads as the sampled Gaussian,
@@ -583,6 +583,32 @@ def test_the_compiled_shadow_blur_gives_numpys_bytes_and_a_gaussian(monkeypatch)
     taps /= taps.sum()
     np.testing.assert_allclose(blurred[11:30, 11:30], np.outer(taps, taps), atol=1e-15)
     assert blurred.sum() == pytest.approx(1.0, abs=1e-12)
+
+
+def test_the_compiled_surface_shadow_gives_numpys_bytes(monkeypatch, arm_rig):
+    """The samples gathered and cast in one compiled pass against numpy's einsum and
+    shadow_field: the arm bending over a clip, and meshes scattered so that points fall
+    outside the grid, above the reach, on cell borders and at NaN."""
+    pytest.importorskip("numba")
+    mesh = arm_rig.mesh
+    indices, weights = geometry.surface_samples(mesh.vertices, mesh.faces, count=5000)
+    bounds = np.array([mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)])
+    grid = shadow.ShadowGrid.around(bounds, float(np.ptp(bounds, axis=0).max()), slant=(0.3, -0.2))
+    posed = arm_rig.deform(arm_rig.sample(np.linspace(0.0, arm_rig.clip(0).duration, 12)))
+    rng = np.random.default_rng(8)
+    scattered = [mesh.vertices + rng.normal(scale=s, size=mesh.vertices.shape) for s in (0.1, 1.0, 5.0)]
+    on_borders = mesh.vertices.copy()
+    on_borders[:, 0] = grid.origin[0] + np.round((on_borders[:, 0] - grid.origin[0]) / grid.cell) * grid.cell
+    with_nan = mesh.vertices.copy()
+    with_nan[::7, 1] = np.nan
+    for positions in [*posed, *scattered, on_borders, with_nan]:
+        compiled = shadow.surface_shadow(positions, indices, weights, grid)
+        with monkeypatch.context() as patch:
+            patch.setattr(shadow, "_compiled", lambda: {})
+            plain = shadow.surface_shadow(positions, indices, weights, grid)
+        points = np.einsum("sk,skd->sd", weights, positions[indices])
+        assert compiled.tobytes() == plain.tobytes() == shadow.shadow_field(points, grid).tobytes()
+    assert shadow.surface_shadow(posed[0], indices, weights, grid).max() > 0.1
 
 
 def test_surface_samples_lie_on_the_mesh_spread_by_area():

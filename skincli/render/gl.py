@@ -32,7 +32,8 @@ from .fxaa import antialiased
 from .look import BACKGROUND, BONE_COLOR, KEY_LIGHT
 from .geometry import (bone_faces, bone_geometry, is_closed_outward, joint_geometry, surface_samples,
                        unit_sphere)
-from .shadow import SHADOW_STRENGTH, ShadowGrid, floor_texture, grid_step, shadow_field
+from .shadow import (SHADOW_STRENGTH, ShadowGrid, floor_texture, grid_step, shadow_field,
+                     surface_shadow)
 
 # 4x multisampling for --antialias msaa.
 MSAA_SAMPLES = 4
@@ -226,16 +227,14 @@ class Renderer:
         if self._skeleton_node is not None and joints is not None:
             skeleton_points = self._update_skeleton(joints)
         if self._shadow is not None:
-            points = shadow_points
+            grid, points = self._shadow["grid"], shadow_points
             if points is None and positions is not None:
-                indices, weights = self._samples
-                # np.take copies the same rows as positions[indices], ~4x faster (0.4 ms
-                # against 1.7 for the cat's 20,000 points).
-                points = np.einsum("sk,skd->sd", weights, np.take(positions, indices, axis=0))
-            if points is None:
-                points = skeleton_points
-            if points is not None:
-                self._shadow["texture"].update(shadow_field(points, self._shadow["grid"]))
+                darkness = surface_shadow(positions, *self._samples, grid)
+            else:
+                points = skeleton_points if points is None else points
+                darkness = None if points is None else shadow_field(points, grid)
+            if darkness is not None:
+                self._shadow["texture"].update(darkness)
         color, _ = self._offscreen.render_offscreen(self.scene)
         # The read-back picture is this frame's own array: filtered in place.
         return antialiased(color, in_place=True) if self.antialias == "fxaa" else color

@@ -3,14 +3,16 @@ from the key light) as product viewers draw it, and the faded grid floor.
 
     grid = ShadowGrid.around(bounds, scale, slant)   # the floor area, once per clip
     darkness = shadow_field(points, grid)            # (rows, cols) in [0, 1], per frame
+    darkness = surface_shadow(positions, indices, weights, grid)   # of a mesh's samples
 
 ``shadow_field`` turns the points that cast (N, 3) into a darkness map on ``grid``; the
 GL side (gl.py) lays it just above the floor as black with alpha ``darkness *
 SHADOW_STRENGTH``. The plain floor is the background colour, so there the shadow alone is
 drawn; the grid floor is ``floor_texture``, lines ``grid_step`` apart. Deterministic to
 the bit on every CPU: the blur kernel uses the C library's exp (see ``_blur``). Once numba
-is loaded (the skinning of any sizeable mesh loads it) the blur runs compiled, summing in
-numpy's order, so the bytes are the same either way (~1.7 ms a frame saved for the cat).
+is loaded (the skinning of any sizeable mesh loads it) the blur, and the gathering and
+casting of a mesh's sample points, run compiled in numpy's order of operations, so the
+bytes are the same either way (~2.1 ms a frame saved for the cat).
 """
 
 from __future__ import annotations
@@ -73,17 +75,48 @@ def shadow_field(points: np.ndarray, grid: ShadowGrid) -> np.ndarray:
     """(rows, cols) shadow darkness in [0, 1] cast by points (N, 3): each point darkens
     the cell below it (along the slant) by how close it is to the floor; a tight blur
     makes the contact shadow under feet and a wide one the soft shadow of the body."""
+    return _soften(_cast(points, grid))
+
+
+def surface_shadow(positions: np.ndarray, indices: np.ndarray, weights: np.ndarray,
+                   grid: ShadowGrid) -> np.ndarray:
+    """``shadow_field`` of the points sum_k weights[:, k] * positions[indices[:, k]] (the
+    samples of ``geometry.surface_samples`` on the mesh at ``positions`` (V, 3)). Once
+    numba is loaded, gathered and cast in one compiled pass without the points array
+    (0.15 ms for the cat's 20,000 samples, against 0.6 in numpy), to the same bits."""
+    compiled = _loaded("cast")
+    if compiled is None:
+        points = np.einsum("sk,skd->sd", weights, np.take(positions, indices, axis=0))
+        return shadow_field(points, grid)
+    from ..kernels import run_compiled
+
+    field = np.zeros(grid.shape)
+    settings = np.array([grid.height, grid.reach, *grid.slant, *grid.origin, grid.cell])
+    run_compiled(compiled, np.ascontiguousarray(positions, dtype=np.float64),
+                 np.ascontiguousarray(indices, dtype=np.int32),
+                 np.ascontiguousarray(weights, dtype=np.float64), settings, field)
+    return _soften(field)
+
+
+def _cast(points: np.ndarray, grid: ShadowGrid) -> np.ndarray:
+    """(rows, cols): the greatest closeness to the floor of the points over each cell."""
     height = points[:, 1] - grid.height
     closeness = np.clip(1.0 - height / grid.reach, 0.0, 1.0)
     x = points[:, 0] + grid.slant[0] * height
     z = points[:, 2] + grid.slant[1] * height
-    col = np.floor((x - grid.origin[0]) / grid.cell).astype(np.int64)
-    row = np.floor((z - grid.origin[1]) / grid.cell).astype(np.int64)
+    with np.errstate(invalid="ignore"):  # NaN (and beyond int64) become INT64_MIN: outside
+        col = np.floor((x - grid.origin[0]) / grid.cell).astype(np.int64)
+        row = np.floor((z - grid.origin[1]) / grid.cell).astype(np.int64)
     rows, cols = grid.shape
     inside = (row >= 0) & (row < rows) & (col >= 0) & (col < cols) & (closeness > 0)
     field = np.zeros(rows * cols)
     np.maximum.at(field, row[inside] * cols + col[inside], closeness[inside])
-    field = _dilate(field.reshape(rows, cols))
+    return field.reshape(rows, cols)
+
+
+def _soften(field: np.ndarray) -> np.ndarray:
+    """Darkness from ``_cast``'s closeness: gaps closed, blurred tight and wide."""
+    field = _dilate(field)
     contact = _blur(field ** 4, 1.0)
     body = _blur(field, 3.5)
     return np.clip(0.5 * contact + 0.75 * body, 0.0, 1.0)
@@ -102,7 +135,7 @@ def _blur(field: np.ndarray, sigma: float) -> np.ndarray:
     # math.exp, not np.exp: numpy's AVX-512 exp rounds differently from the C library's.
     kernel = np.array([math.exp(-0.5 * (i / sigma) ** 2) for i in range(-radius, radius + 1)])
     kernel /= kernel.sum()
-    compiled = _compiled() if "numba" in sys.modules else None
+    compiled = _loaded("blur")
     if compiled is not None:
         from ..kernels import run_compiled
 
@@ -118,7 +151,7 @@ def _blur(field: np.ndarray, sigma: float) -> np.ndarray:
     return field
 
 
-_kernel = None  # the compiled _blur_kernel, False without numba
+_kernels = None  # the compiled _blur_kernel and _cast_kernel by name, {} without numba
 
 
 def _blur_kernel(field, weights, across, out):
@@ -143,26 +176,64 @@ def _blur_kernel(field, weights, across, out):
                 out[r, c] += weights[i] * across[r, c + shift]
 
 
-def _compiled():
-    """The compiled ``_blur_kernel``, or None without numba."""
-    global _kernel
-    if _kernel is None:
+def _cast_kernel(positions, indices, weights, settings, field):
+    """``_cast`` of the points ``surface_shadow`` names, each point summed from 0 in the
+    weights' order as numpy's einsum adds them, then the same operations in the same
+    order as ``_cast``'s (no fused multiply-adds: numba_jit keeps IEEE arithmetic). A
+    cell index is tested as a float before it becomes an integer: NaN and values far
+    outside, which numpy's astype turns into INT64_MIN (then outside), are skipped."""
+    floor, reach, slant_x, slant_z = settings[0], settings[1], settings[2], settings[3]
+    origin_x, origin_z, cell = settings[4], settings[5], settings[6]
+    rows, cols = field.shape
+    for s in range(indices.shape[0]):
+        x, y, z = 0.0, 0.0, 0.0
+        for k in range(indices.shape[1]):
+            vertex = indices[s, k]
+            x += weights[s, k] * positions[vertex, 0]
+            y += weights[s, k] * positions[vertex, 1]
+            z += weights[s, k] * positions[vertex, 2]
+        height = y - floor
+        closeness = 1.0 - height / reach
+        if not closeness > 0.0:  # clipped to 0 (or NaN): casts nothing
+            continue
+        closeness = min(closeness, 1.0)
+        col = np.floor(((x + slant_x * height) - origin_x) / cell)
+        row = np.floor(((z + slant_z * height) - origin_z) / cell)
+        if 0.0 <= row < rows and 0.0 <= col < cols:
+            r, c = int(row), int(col)
+            field[r, c] = max(field[r, c], closeness)
+
+
+def _loaded(name: str):
+    """The compiled kernel ``name`` when numba is loaded in this process already (the
+    skinning of any sizeable mesh loads it), else None: numpy then does the same."""
+    return _compiled().get(name) if "numba" in sys.modules else None
+
+
+def _compiled() -> dict:
+    """The compiled kernels by name ("blur", "cast"), or {} without numba."""
+    global _kernels
+    if _kernels is None:
         from ..kernels import numba_jit
 
-        # Serial: the whole field is ~6,000 cells, less than a parallel launch costs.
+        # Serial: the field is ~6,000 cells and the samples 20,000, less than a parallel
+        # launch costs.
         jit = numba_jit(parallel=False)
-        _kernel = False if jit is None else jit(_blur_kernel)
-    return _kernel or None
+        _kernels = {} if jit is None else {"blur": jit(_blur_kernel), "cast": jit(_cast_kernel)}
+    return _kernels
 
 
 def warm_up() -> None:
-    """Load the compiled blur from numba's disk cache now, without running it (the fork
-    server's preload, so that workers start with it)."""
-    kernel = _compiled()
-    if kernel is not None:
+    """Load the compiled blur and cast from numba's disk cache now, without running them
+    (the fork server's preload, so that workers start with them)."""
+    kernels = _compiled()
+    if kernels:
         from ..kernels import load_compiled
 
-        load_compiled(kernel, (np.float64, 2), (np.float64, 1), (np.float64, 2), (np.float64, 2))
+        load_compiled(kernels["blur"], (np.float64, 2), (np.float64, 1), (np.float64, 2),
+                      (np.float64, 2))
+        load_compiled(kernels["cast"], (np.float64, 2), (np.int32, 2), (np.float64, 2),
+                      (np.float64, 1), (np.float64, 2))
 
 
 def grid_step(scale: float) -> float:
