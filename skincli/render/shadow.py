@@ -12,7 +12,8 @@ drawn; the grid floor is ``floor_texture``, lines ``grid_step`` apart. Determini
 the bit on every CPU: the blur kernel uses the C library's exp (see ``_blur``). Once numba
 is loaded (the skinning of any sizeable mesh loads it) the blur, and the gathering and
 casting of a mesh's sample points, run compiled in numpy's order of operations, so the
-bytes are the same either way (~2.1 ms a frame saved for the cat).
+bytes are the same either way (the cat's shadow: 0.5 ms a frame, against 0.95 with the
+blur alone compiled and 1.0 in numpy, on the AMD EPYC of the README).
 """
 
 from __future__ import annotations
@@ -82,8 +83,9 @@ def surface_shadow(positions: np.ndarray, indices: np.ndarray, weights: np.ndarr
                    grid: ShadowGrid) -> np.ndarray:
     """``shadow_field`` of the points sum_k weights[:, k] * positions[indices[:, k]] (the
     samples of ``geometry.surface_samples`` on the mesh at ``positions`` (V, 3)). Once
-    numba is loaded, gathered and cast in one compiled pass without the points array
-    (0.15 ms for the cat's 20,000 samples, against 0.6 in numpy), to the same bits."""
+    numba is loaded, gathered and cast in one compiled pass without the points array,
+    to the same bits (the cat's 20,000 samples: 0.5 ms for the whole shadow against 0.95
+    with the einsum and the cast in numpy)."""
     compiled = _loaded("cast")
     if compiled is None:
         points = np.einsum("sk,skd->sd", weights, np.take(positions, indices, axis=0))
