@@ -2,6 +2,10 @@
 camera's own projection, the colour map and each other; the pure geometry helpers
 (camera fit, bones, ground shadow, closed-mesh test, colours) against closed forms."""
 
+import subprocess
+import sys
+import textwrap
+
 import numpy as np
 import pytest
 
@@ -465,6 +469,54 @@ def test_gpu_detection_without_egl_library_says_no(monkeypatch):
 
     monkeypatch.setattr(ctypes.util, "find_library", lambda name: None)
     assert render_module.gpu_present() is False
+
+
+# What pyrender's import runs in a fresh process: trimesh deferred (backend.defer_trimesh)
+DEFERRED_TRIMESH = textwrap.dedent("""
+    import sys, threading
+    import numpy as np
+    from skincli.render.backend import import_pyrender
+
+    pyrender = import_pyrender("osmesa")
+    print(sorted(m for m in ("trimesh.base", "trimesh.creation", "scipy.spatial")
+                 if m in sys.modules))
+    pose = np.eye(4)
+    pose[:3, :3] = [[0, -1, 0], [1, 0, 0], [0, 0, 1]]
+    node = pyrender.Node(matrix=pose)  # its rotation comes from trimesh.transformations
+    print(np.allclose(node.rotation, [0, 0, np.sqrt(0.5), np.sqrt(0.5)]))
+
+    import trimesh
+    classes = []
+    readers = [threading.Thread(target=lambda: classes.append(trimesh.Trimesh)) for _ in range(4)]
+    for reader in readers:
+        reader.start()
+    for reader in readers:
+        reader.join()
+    sphere = trimesh.creation.icosphere(subdivisions=2)
+    print(len(set(classes)), isinstance(sphere, classes[0]), len(sphere.vertices),
+          np.allclose(np.linalg.norm(sphere.vertices, axis=1), 1.0))
+    mesh = pyrender.Mesh.from_trimesh(sphere)
+    print(mesh.primitives[0].positions.shape, "trimesh.base" in sys.modules)
+""")
+
+
+def test_pyrender_loads_without_running_trimesh_which_loads_whole_when_used():
+    result = subprocess.run([sys.executable, "-c", DEFERRED_TRIMESH], capture_output=True,
+                            text=True, check=True)
+    lines = result.stdout.splitlines()
+    assert lines[0] == "[]"  # neither trimesh's body nor scipy.spatial ran
+    assert lines[1] == "True"  # a quarter turn about z: (x, y, z, w) = (0, 0, √½, √½)
+    # Four threads reading at once got one class; an icosphere of 2 subdivisions has
+    # 10 * 4^2 + 2 vertices, all on the unit sphere.
+    assert lines[2] == "1 True 162 True"
+    assert lines[3] == "(162, 3) True"
+
+
+def test_trimesh_imported_already_is_left_as_it_is():
+    import trimesh
+
+    render_backend.defer_trimesh()
+    assert sys.modules["trimesh"] is trimesh and hasattr(trimesh, "Trimesh")
 
 
 # ----------------------------------------------------------------------------------------
