@@ -31,6 +31,8 @@ import threading
 
 import numpy as np
 
+from .deferred import defer_package
+
 _VERTEX_DTYPES = (np.float32, np.float64)
 _INDEX_DTYPES = (np.uint8, np.uint16, np.int32)
 _WEIGHT_DTYPES = (np.float32, np.float64)
@@ -139,6 +141,8 @@ def _kernels():
     if numba_disabled():
         return None
     if _compiled is None:
+        # numba's first compile or cache load imports scipy.linalg only to find cython_blas.
+        defer_package("scipy.linalg")
         try:
             import numba
         except ImportError:
@@ -181,8 +185,8 @@ def run_compiled(kernel, *arguments):
 def warm_up() -> None:
     """Load the skinning kernel a render's deformer calls (float64 vertices, uint8
     indices, float64 weights) from the disk cache now, without running it: numba's first
-    load also imports its own support (scipy's BLAS among it), ~0.7 s in all. The fork
-    server does this once, so each rendering worker it forks starts with it loaded."""
+    load also imports its own support, ~0.5 s in all (AMD EPYC znver5). The fork server
+    does this once, so each rendering worker it forks starts with it loaded."""
     compiled = _kernels()
     if compiled:
         load_compiled(compiled["lbs"], (np.float64, 2), (np.float64, 2), (np.uint8, 2),

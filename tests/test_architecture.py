@@ -19,7 +19,7 @@ PACKAGE = ROOT / "skincli"
 CORE = ("skincli.model", "skincli.quat", "skincli.libm", "skincli.products", "skincli.kernels",
         "skincli.sample", "skincli.pose", "skincli.skinning", "skincli.errors", "skincli.cache",
         "skincli.files", "skincli.validate", "skincli.progress", "skincli.rig", "skincli.frames",
-        "skincli.timeline")
+        "skincli.timeline", "skincli.deferred")
 ABOVE_CORE = ("skincli.render", "skincli.formats", "skincli.commands", "skincli.cli", "skincli.run",
               "skincli.batch", "skincli.views", "skincli.requests", "skincli.export", "skincli.write",
               "skincli.parallel", "click")

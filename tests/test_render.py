@@ -14,6 +14,7 @@ from skincli import colormap
 from skincli import frames as frames_module
 from skincli import render as render_module
 from skincli.cli import main
+from skincli.deferred import defer_package
 from skincli.errors import SkincliError
 from skincli.render import camera, plan_render, render_frames, renderer_for
 from skincli.render import backend as render_backend
@@ -471,7 +472,7 @@ def test_gpu_detection_without_egl_library_says_no(monkeypatch):
     assert render_module.gpu_present() is False
 
 
-# What pyrender's import runs in a fresh process: trimesh deferred (backend.defer_trimesh)
+# What pyrender's import runs in a fresh process: trimesh deferred (deferred.defer_package)
 DEFERRED_TRIMESH = textwrap.dedent("""
     import sys, threading
     import numpy as np
@@ -515,7 +516,7 @@ def test_pyrender_loads_without_running_trimesh_which_loads_whole_when_used():
 def test_trimesh_imported_already_is_left_as_it_is():
     import trimesh
 
-    render_backend.defer_trimesh()
+    defer_package("trimesh")
     assert sys.modules["trimesh"] is trimesh and hasattr(trimesh, "Trimesh")
 
 

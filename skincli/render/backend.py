@@ -15,8 +15,8 @@ Nothing here imports OpenGL at module level, so ``skincli inspect`` works withou
 pyrender imports trimesh at module level, and trimesh imports scipy.spatial, networkx
 and most of itself: half of pyrender's import (0.8 of 1.7 s on an AMD EPYC znver1),
 though skincli hands pyrender plain arrays and draws nothing through trimesh.
-``import_pyrender`` therefore defers trimesh (``defer_trimesh``): its package is
-registered but not run until something first reads an attribute of it (pyrender's
+``import_pyrender`` therefore defers trimesh (``deferred.defer_package``): its package
+is registered but not run until something first reads an attribute of it (pyrender's
 ``Mesh.from_trimesh``, ``Scene.bounds``, skincli's joint spheres), so what uses trimesh
 still gets all of it.
 """
@@ -24,11 +24,10 @@ still gets all of it.
 from __future__ import annotations
 
 import glob
-import importlib.util
 import os
 import sys
-import threading
 
+from ..deferred import defer_package
 from ..errors import SkincliError
 
 BACKENDS = ("auto", "osmesa", "egl")
@@ -85,43 +84,13 @@ def import_pyrender(backend: str = "auto"):
     os.environ["PYOPENGL_PLATFORM"] = chosen
     if "OpenGL.platform" not in sys.modules:
         _check_library(chosen)
-    defer_trimesh()
+    defer_package("trimesh")
     try:
         import pyrender
     except (ImportError, OSError, AttributeError) as error:  # PyOpenGL fails in all three ways
         raise SkincliError(f"cannot load OpenGL for --backend {chosen}: {error}",
                            code="RENDER_BACKEND") from None
     return pyrender
-
-
-_TRIMESH_LOCK = threading.Lock()
-
-
-def defer_trimesh() -> None:
-    """Register the trimesh package without running it, unless it is imported already:
-    its submodules still import as usual (pyrender's nodes import only
-    ``trimesh.transformations``, which needs numpy alone), and the first attribute read
-    from the package (``trimesh.Trimesh``, ``trimesh.creation``) runs its ``__init__``
-    in place, under a lock, so every reader sees the whole package."""
-    if "trimesh" in sys.modules:
-        return
-    spec = importlib.util.find_spec("trimesh")
-    if spec is None or spec.loader is None:
-        return  # not installed: pyrender's own import reports it
-    package = importlib.util.module_from_spec(spec)
-
-    def run_package(name: str):
-        with _TRIMESH_LOCK:
-            if package.__dict__.pop("__getattr__", None) is not None:
-                try:
-                    spec.loader.exec_module(package)
-                except BaseException:
-                    sys.modules.pop("trimesh", None)  # as a failed import leaves it
-                    raise
-        return getattr(package, name)
-
-    package.__getattr__ = run_package  # module __getattr__: only for names not set yet
-    sys.modules["trimesh"] = package
 
 
 def _check_library(backend: str) -> None:
