@@ -20,7 +20,7 @@ from skincli.render import camera, plan_render, render_frames, renderer_for
 from skincli.render import backend as render_backend
 from skincli.render import geometry, shadow
 from skincli.render.fxaa import edge_pixels, fxaa, luma
-from tests.conftest import ARM, CAT
+from tests.conftest import ARM, CAT, ROOT
 from tests.helpers import plan_for
 
 SIZE = (160, 120)
@@ -470,6 +470,58 @@ def test_gpu_detection_without_egl_library_says_no(monkeypatch):
 
     monkeypatch.setattr(ctypes.util, "find_library", lambda name: None)
     assert render_module.gpu_present() is False
+
+
+# Every message the GL driver sends PyOpenGL's debug callback while skincli draws, in a
+# fresh process (PyOpenGL installs the callback in its first context only); then a
+# deliberate GL error, which shows the callback was listening.
+DRIVER_MESSAGES = textwrap.dedent("""
+    import ctypes, sys
+    import numpy as np
+    from OpenGL import dispatch
+    if not hasattr(dispatch, "_ctypes_debug_callback"):
+        sys.exit(3)  # a PyOpenGL without the debug callback (before 4.0) or its C layer
+    messages, pyopengls = [], dispatch._ctypes_debug_callback
+
+    def listen(source, kind, ident, severity, length, text, user):
+        messages.append(ctypes.string_at(text, length).decode(errors="replace"))
+        pyopengls(source, kind, ident, severity, length, text, user)  # so the GLError is raised
+
+    dispatch._ctypes_debug_callback = listen
+    import skincli
+    from skincli.render import render_frames, renderer_for
+    from tests.conftest import ARM
+    from tests.helpers import plan_for
+    rig = skincli.load(ARM)
+    # The mesh and the skeleton overlay, every buffer skincli rewrites each frame; 8
+    # frames, as Mesa speaks up from the 4th rewrite of a buffer on.
+    poser, plan = plan_for(rig, np.linspace(0, 1, 8), backend="osmesa", animation="bend",
+                           skeleton=True, keep=False)
+    with renderer_for(poser, plan) as renderer:
+        list(render_frames(poser, plan, renderer))
+        print(len(messages), messages[:2])
+        from OpenGL import GL
+        try:
+            GL.glEnable(0x7FFF)  # not a capability: GL_INVALID_ENUM
+        except GL.GLError:
+            pass
+        print(len(messages), messages[-1:])
+""")
+
+
+def test_drawing_frames_sends_the_driver_no_debug_messages():
+    """Mesa reports rewriting a GL_STATIC_DRAW buffer as a performance problem, each frame,
+    through PyOpenGL's debug callback: Python run inside a GL call, where a worker's stop
+    signal once landed and was swallowed (gl._DynamicGeometry writes new dynamic storage)."""
+    result = subprocess.run([sys.executable, "-c", DRIVER_MESSAGES], cwd=ROOT, capture_output=True,
+                            text=True, timeout=120)
+    if result.returncode == 3:
+        pytest.skip("this PyOpenGL reports GL errors without a Python debug callback")
+    assert result.returncode == 0, result.stderr
+    drawing, error = result.stdout.splitlines()
+    if "GL_INVALID_ENUM" not in error:
+        pytest.skip("PyOpenGL's debug callback is not its Python one here (C layer, no KHR_debug)")
+    assert drawing == "0 []"
 
 
 # What pyrender's import runs in a fresh process: trimesh deferred (deferred.defer_package)

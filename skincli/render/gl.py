@@ -9,7 +9,7 @@ with new vertex data.
 
 pyrender uploads a primitive's vertices once, on its first draw. Rather than building a
 new mesh every frame (new buffers, index upload, Python-side validation), ``Renderer``
-rewrites the primitive's interleaved vertex buffer with glBufferSubData
+rewrites the primitive's interleaved vertex buffer with glBufferData
 (``_DynamicGeometry``; the shadow's texture likewise, ``_DynamicTexture``): measured
 faster (see the report in the rendering issue). pyrender reads integer colours on a
 0-255 scale, so every colour handed to it here is float. Colours given as sRGB are made
@@ -324,7 +324,7 @@ class _DynamicGeometry:
 
     pyrender interleaves a primitive's attributes in one buffer, in the order position,
     normal, (uv), (colour); ``update`` fills that layout once and writes it into each
-    primitive's buffer with glBufferSubData (cheaper than gathering each group's
+    primitive's buffer with glBufferData (cheaper than gathering each group's
     vertices, and than new primitives, whose index buffers would be uploaded again)."""
 
     def __init__(self, pyrender, face_lists, materials, positions, normals, uv=None, colors=None):
@@ -362,7 +362,10 @@ class _DynamicGeometry:
                     primitive.color_0 = self.data[:, -4:]
                 continue
             GL.glBindBuffer(GL.GL_ARRAY_BUFFER, primitive._buffers[0])
-            GL.glBufferSubData(GL.GL_ARRAY_BUFFER, 0, self.data.nbytes, self.data)
+            # New storage marked dynamic: pyrender made the buffer GL_STATIC_DRAW, and
+            # Mesa reports every rewrite of such a buffer as a performance problem,
+            # through PyOpenGL's debug callback, Python that a signal can land in.
+            GL.glBufferData(GL.GL_ARRAY_BUFFER, self.data.nbytes, self.data, GL.GL_DYNAMIC_DRAW)
         GL.glBindBuffer(GL.GL_ARRAY_BUFFER, 0)
 
 
