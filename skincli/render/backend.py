@@ -12,13 +12,10 @@ OpenGL is a SkincliError with code RENDER_BACKEND naming what to install or try.
 
 Nothing here imports OpenGL at module level, so ``skincli inspect`` works without it.
 
-pyrender imports trimesh at module level, and trimesh imports scipy.spatial, networkx
-and most of itself: half of pyrender's import (0.8 of 1.7 s on an AMD EPYC znver1),
-though skincli hands pyrender plain arrays and draws nothing through trimesh.
-``import_pyrender`` therefore defers trimesh (``deferred.defer_package``): its package
-is registered but not run until something first reads an attribute of it (pyrender's
-``Mesh.from_trimesh``, ``Scene.bounds``, skincli's joint spheres), so what uses trimesh
-still gets all of it.
+``import_pyrender`` defers trimesh, which pyrender imports at module level and skincli
+draws nothing through (``deferred.defer_package``, which says why): what reads from it
+(pyrender's ``Mesh.from_trimesh``, ``Scene.bounds``, skincli's joint spheres) still gets
+all of it.
 """
 
 from __future__ import annotations
