@@ -67,10 +67,11 @@ def browser(tmp_path):
 
 
 def open_page(browser, path: Path) -> None:
-    """Load the page, and wait until every image has loaded or failed (the tiles' images
-    load lazily: each is scrolled into view in turn). The load event alone is not
-    enough: one of the blank page before it may already be waiting, and on the blank
-    page there is no image to wait for."""
+    """Load the page, and wait until every image has loaded (the tiles' images load
+    lazily: each is scrolled into view in turn; one that fails times the wait out). The
+    load event alone is not enough: one of the blank page before it may already be
+    waiting, and on the blank page there is no image to wait for. Nor is ``complete``
+    alone: Chromium can report it before the picture's size is known (naturalWidth 0)."""
     url = path.as_uri()
     browser.call("Page.navigate", url=url)
     browser.wait_event("Page.loadEventFired")
@@ -78,7 +79,8 @@ def open_page(browser, path: Path) -> None:
         f"location.href === {json.dumps(url)} && document.readyState === 'complete' && "
         "document.images.length === document.querySelectorAll('.tile').length && "
         "document.images.length > 0 && "
-        "[...document.images].every(image => image.scrollIntoView() || image.complete)"),
+        "[...document.images].every(image => image.scrollIntoView() || "
+        "(image.complete && image.naturalWidth > 0))"),
         60, "the page and the tiles' images")
     browser.evaluate("window.scrollTo(0, 0)")
 
