@@ -53,7 +53,7 @@ def test_a_package_that_fails_to_run_is_removed_as_a_failed_import_leaves_it(pac
     name = package_on_path("deferred_probe_b", {"__init__.py": "raise ValueError('broken')\n"})
     defer_package(name)
     with pytest.raises(ValueError, match="broken"):
-        sys.modules[name].anything
+        _ = sys.modules[name].anything  # the first attribute read runs the package
     assert name not in sys.modules
 
 

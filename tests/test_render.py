@@ -232,6 +232,60 @@ def test_shader_programs_are_compiled_on_the_first_frame_only(arm_rig):
         assert len(cache._program_cache) == compiled  # and pyrender compiled no more
 
 
+def lit_by_every_kind(renderer, point: bool = True):
+    """The renderer's scene with a point light and a spot light added beside skincli's
+    three directional ones (skincli adds only directional lights itself)."""
+    import pyrender
+
+    centre = np.eye(4)
+    centre[:3, 3] = (0.3, 1.5, 2.0)
+    if point:
+        renderer.scene.add(pyrender.PointLight(color=np.array([1.0, 0.6, 0.3]), intensity=6.0), pose=centre)
+    renderer.scene.add(pyrender.SpotLight(color=np.array([0.3, 0.5, 1.0]), intensity=9.0,
+                                          innerConeAngle=0.3, outerConeAngle=0.7), pose=centre)
+
+
+def pictures_with_changing_lights(poser, plan, light_counts=None):
+    """Frame 0 lit by all three kinds, then frame 1 without the point light, from one
+    renderer; ``light_counts`` stands in for the renderer's (None: its own)."""
+    with renderer_for(poser, plan) as renderer:
+        from skincli.render import pyrender_ext
+
+        gl_renderer = renderer._offscreen._renderer
+        if light_counts is not None:
+            gl_renderer._light_counts = light_counts.__get__(gl_renderer)
+        lit_by_every_kind(renderer)
+        frames = render_frames(poser, plan, renderer)
+        first = next(frames)
+        renderer.scene.remove_node(next(iter(renderer.scene.point_light_nodes)))
+        second = next(frames)
+        programs = [key for key in gl_renderer._program_cache._programs if key[1] == "mesh.frag"]
+        assert isinstance(gl_renderer, pyrender_ext.Renderer)
+    return [first, second], programs
+
+
+def test_the_lit_shader_compiled_for_the_scene_lights_draws_what_pyrenders_shader_draws(arm_rig):
+    """skincli compiles pyrender's lit shader with its light loops bounded by the scene's
+    counts (pyrender_ext.ProgramCache): the pictures of pyrender's own shader, whose loops
+    run to uniforms, with directional, point and spot lights, and when a light goes away
+    a program compiled for the lights left."""
+    poser, plan = plan_for(arm_rig, [0.3, 0.7], size=(64, 48), backend="osmesa",
+                           floor="none", animation="bend", antialias="off")
+    ours, programs = pictures_with_changing_lights(poser, plan)
+    pyrenders, plain = pictures_with_changing_lights(poser, plan, lambda self, scene, flags: {})
+    counts = [dict(define for define in key[3] if define[0].startswith("N_")) for key in programs]
+    assert counts == [{"N_DIRECTIONAL_LIGHTS": 3, "N_POINT_LIGHTS": 1, "N_SPOT_LIGHTS": 1},
+                      {"N_DIRECTIONAL_LIGHTS": 3, "N_POINT_LIGHTS": 0, "N_SPOT_LIGHTS": 1}]
+    assert len(plain) == 1  # pyrender's shader: one program whatever the lights
+    for a, b in zip(ours, pyrenders):
+        assert foreground(a).mean() > 0.05
+        # The same bytes on the machines measured; a last-bit difference in the shading
+        # (another SIMD width in llvmpipe) may move a channel by one level, no more.
+        assert np.abs(a.astype(int) - b.astype(int)).max() <= 1
+    # The point light's warm colour is there on the first frame and gone on the second.
+    assert np.abs(ours[0].astype(int) - ours[1].astype(int)).max() > 20
+
+
 def test_plan_parts_render_the_same_frames_as_the_whole(arm_rig):
     """A worker's share of the plan (same camera) gives the whole render's frames."""
     poser, plan = plan_for(arm_rig, np.linspace(0, 1, 5), size=SIZE, backend="osmesa",

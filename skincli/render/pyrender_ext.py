@@ -1,11 +1,11 @@
 """pyrender, adapted to how skincli draws, by subclassing three of its classes:
 
-- ``Renderer`` (pyrender.renderer.Renderer): six changes, each explained at its method
+- ``Renderer`` (pyrender.renderer.Renderer): the changes, each explained at its method
   (the shader cache in ``ProgramCache``): unlit primitives, primitives drawn in front,
   a framebuffer multisampled only when asked, a colour-only read-back, shader programs
-  compiled once per renderer, meshes drawn in the order they were added, back faces lit
-  from behind (``TwoSidedProgram``), and pixels labelled with faces, in the lit pass
-  itself or in a pass of their own;
+  compiled once per renderer, the lit shader compiled for the scene's lights, meshes
+  drawn in the order they were added, back faces lit from behind (``TwoSidedProgram``),
+  and pixels labelled with faces, in the lit pass itself or in a pass of their own;
 - ``OffscreenRenderer`` (pyrender.OffscreenRenderer): pyrender's offscreen context
   (OSMesa or EGL) whose renderer is that ``Renderer``, drawn with ``render_offscreen``;
 - ``OrderedScene`` (pyrender.Scene): mesh and light nodes in the order they were added.
@@ -65,6 +65,12 @@ void main()
 """
 FACE_LABELLED_SHADERS = ("mesh.frag", "flat.frag")
 
+# The lit shader's three light loops, bounded by uniforms in pyrender's mesh.frag, and the
+# defines that bound them instead when it is compiled for a scene's lights (ProgramCache).
+LIGHT_LOOPS = {"N_DIRECTIONAL_LIGHTS": "i < n_directional_lights;",
+               "N_POINT_LIGHTS": "i < n_point_lights;",
+               "N_SPOT_LIGHTS": "i < n_spot_lights;"}
+
 
 class TwoSidedProgram(ShaderProgram):
     """pyrender's shader program with one line added to the lit mesh shader: a back
@@ -81,6 +87,7 @@ class TwoSidedProgram(ShaderProgram):
                 raise RuntimeError("pyrender's mesh.frag has changed: skincli's back-face "
                                    "lighting (pyrender_ext.TwoSidedProgram) must be checked")
             text = text.replace(_SHADED_NORMAL, _FACING_NORMAL)
+            text = _light_loops_bounded(text, self.defines)
         if "FACE_LABELS" in self.defines and name in FACE_LABELLED_SHADERS:
             if text.count(_COLOR_OUTPUT) != 1 or text.count(_MAIN) != 1:
                 raise RuntimeError(f"pyrender's {name} has changed: skincli's face labels "
@@ -88,6 +95,20 @@ class TwoSidedProgram(ShaderProgram):
             text = text.replace(_COLOR_OUTPUT, _COLOR_AND_FACE_OUTPUTS).replace(_MAIN, "void shade()")
             text += _MAIN_THEN_FACE
         return text
+
+
+def _light_loops_bounded(text: str, defines: dict) -> str:
+    """mesh.frag with each light loop bounded by its define's count, where ``defines``
+    has it: written into the text, as pyrender's defines only switch ``#ifdef`` blocks."""
+    for define, bound in LIGHT_LOOPS.items():
+        if define not in defines:
+            continue
+        if text.count(bound) != 1:
+            raise RuntimeError("pyrender's mesh.frag has changed: skincli's light loops "
+                               "(pyrender_ext.LIGHT_LOOPS) must be checked")
+        text = text.replace(bound, f"i < {int(defines[define])};")
+    return text
+
 
 # The face pass's shaders (see Renderer.labelling), by absolute path: pyrender's cache
 # joins its shader folder with a name, which leaves an absolute path as it is.
@@ -102,7 +123,15 @@ class ProgramCache(ShaderProgramCache):
     is a fresh pointer object on every call that never compares equal, so every
     primitive's shaders were compiled again on every frame (and the cache grew without
     end). Each renderer has its own cache, used in its one context, so the context adds
-    nothing to the key. ``hits`` and ``misses`` count the look-ups."""
+    nothing to the key. ``hits`` and ``misses`` count the look-ups.
+
+    The lit shader (mesh.frag) is compiled for the number of lights of each kind that the
+    renderer sets in ``light_counts`` before a pass: its loops over directional, point and
+    spot lights run to those constants instead of to uniforms. llvmpipe (software GL)
+    runs the shader with uniform bounds far slower, the two loops that run no times (no
+    point or spot light) included: the default cat video drawn in one thread took 10.5 s
+    with pyrender's shader and 6.3 s with this one, the same bytes. The counts are in the
+    key, so a scene that changes its lights gets a program of its own."""
 
     def __init__(self):
         super().__init__()
@@ -111,12 +140,16 @@ class ProgramCache(ShaderProgramCache):
         # (vertex, fragment) shader files used instead of those asked for, while set.
         self.substitute: tuple[str, str] | None = None
         self.face_labels = False  # the lit and flat shaders also write face codes
+        self.light_counts: dict[str, int] = {}  # LIGHT_LOOPS define -> count, for mesh.frag
 
     def get_program(self, vertex_shader, fragment_shader, geometry_shader=None, defines=None):
         if self.substitute is not None:
             vertex_shader, fragment_shader = self.substitute
-        elif self.face_labels and fragment_shader in FACE_LABELLED_SHADERS:
-            defines = {**(defines or {}), "FACE_LABELS": 1}
+        else:
+            if fragment_shader == "mesh.frag":
+                defines = {**(defines or {}), **self.light_counts}
+            if self.face_labels and fragment_shader in FACE_LABELLED_SHADERS:
+                defines = {**(defines or {}), "FACE_LABELS": 1}
         key = (vertex_shader, fragment_shader, geometry_shader, tuple(sorted((defines or {}).items())))
         if key in self._programs:
             self.hits += 1
@@ -166,7 +199,16 @@ class Renderer(pyrender.renderer.Renderer):
 
     def render(self, scene, flags, seg_node_map=None):
         self._faces_cleared = False
+        self._program_cache.light_counts = self._light_counts(scene, flags)
         return super().render(scene, flags, seg_node_map)
+
+    def _light_counts(self, scene, flags) -> dict[str, int]:
+        """The lights of each kind that pyrender's _bind_lighting gives the lit shader:
+        the scene's, up to the most it allows with these flags."""
+        most_directional, most_spot, most_point = self._compute_max_n_lights(flags)
+        return {"N_DIRECTIONAL_LIGHTS": min(len(scene.directional_light_nodes), most_directional),
+                "N_POINT_LIGHTS": min(len(scene.point_light_nodes), most_point),
+                "N_SPOT_LIGHTS": min(len(scene.spot_light_nodes), most_spot)}
 
     def _get_primitive_program(self, primitive, flags, program_flags):
         if self.labelling and id(primitive) in self.face_offsets:
