@@ -35,20 +35,23 @@ from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Iterator
 
 # Estimated cost of one rendered frame in one process (software GL on this class of
-# machine): a fixed part and a part per pixel; 640x480 comes to ~50 ms.
-FRAME_SECONDS = 0.002
-PIXEL_SECONDS = 1.5e-7
-# Starting workers (the fork server importing numpy, pyrender and numba once, then a GL
-# context in each) costs about a second; below this much estimated work one process is
-# faster.
-PARALLEL_FROM_SECONDS = 3.0
+# machine): a fixed part (posing, pyrender's calls, the shadow, encoding) and a part per
+# pixel. Fitted to the default cat render on a 2-core AMD EPYC (2026-12-25): 5.9, 7.7,
+# 13.3, 21.4 and 30.0 ms a frame from 160x120 to 1920x1080.
+FRAME_SECONDS = 0.008
+PIXEL_SECONDS = 1.1e-8
+# Below this much estimated work one process is faster: the workers' start (the fork
+# server importing numpy, pyrender and numba once, then a GL context in each) is not
+# paid back. Measured there (--jobs 1 against 2): 31 frames at 640x480 2.19 against
+# 2.29 s, 61 frames 2.67 against 2.55 s, 121 frames at 320x240 2.94 against 2.42 s.
+PARALLEL_FROM_SECONDS = 0.6
 # Loaded once by the fork server before it forks rendering workers (see the module).
 RENDER_PRELOAD = ("skincli.preload",)
 # A rendering worker's part: about this much estimated work, and no more than
 # PART_BYTES of pictures (what travels back at once). 32-frame parts (one skinning chunk)
 # held back the first pictures ~0.6 s and left one worker idle for up to half a part at
 # the end; at 8 frames a part's message still costs nothing beside its drawing.
-PART_SECONDS = 0.4
+PART_SECONDS = 0.1
 PART_BYTES = 32 * 2**20
 # OBJ text costs ~4 us a vertex per frame to format; .npz and .ply are array copies,
 # cheaper than sending the arrays between processes.
