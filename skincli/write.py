@@ -171,8 +171,11 @@ ENCODER_PRESET = "veryfast"
 
 class Mp4Writer(FrameWriter):
     """H.264 through imageio-ffmpeg's ffmpeg, which encodes in its own process while
-    frames render. yuv420p halves the chroma resolution, so odd sizes are padded by one
-    pixel (the edge repeated). crf: the constant rate factor (None: DEFAULT_CRF)."""
+    frames render. Each frame goes down ffmpeg's pipe from an EncodingThread: the write
+    releases the GIL but waits for ffmpeg to read 0.9 MB (a 640x480 frame), ~1.3 ms the
+    renderer spent blocked per frame. yuv420p halves the chroma resolution, so odd sizes
+    are padded by one pixel (the edge repeated). crf: the constant rate factor (None:
+    DEFAULT_CRF)."""
 
     kind = "mp4"
 
@@ -181,6 +184,7 @@ class Mp4Writer(FrameWriter):
         self.temporary = temporary_beside(self.target, self.target.suffix)
         self.crf = DEFAULT_CRF[self.kind] if crf is None else int(crf)
         self._encoder = None
+        self._sending = None  # the EncodingThread that feeds _encoder
 
     def codec(self) -> tuple[str, list[str]]:
         """ffmpeg's encoder and its output options."""
@@ -197,21 +201,28 @@ class Mp4Writer(FrameWriter):
             pix_fmt_in="rgb24", pix_fmt_out="yuv420p", quality=None, macro_block_size=1,
             ffmpeg_log_level="error", output_params=options)
         self._encoder.send(None)
+        self._sending = EncodingThread()
 
     def _write(self, frame) -> None:
         pad = ((0, frame.shape[0] % 2), (0, frame.shape[1] % 2), (0, 0))
         if any(p[1] for p in pad):
             frame = np.pad(frame, pad, mode="edge")
-        self._encoder.send(np.ascontiguousarray(frame))
+        # A copy: the caller may reuse its array while the thread still sends this one.
+        self._sending.submit(self._encoder.send, np.array(frame, order="C"))
 
     def commit(self) -> None:
         if self._encoder is None:
             raise SkincliError("no frames to write", self.target, code="OUTPUT_EMPTY")
+        sending, self._sending = self._sending, None
+        sending.finish()  # every frame sent, or the first error raised
         self._encoder.close()  # waits for ffmpeg to finish the file
         self._encoder = None
         os.replace(self.temporary, self.target)
 
     def abort(self) -> None:
+        if self._sending is not None:
+            self._sending.cancel()  # the frame being sent finishes or fails first
+            self._sending = None
         if self._encoder is not None:
             try:
                 self._encoder.close()
@@ -239,9 +250,10 @@ VP9_SPEED = 4
 
 class EncodingThread:
     """Per-frame encoding (PNG compression, GIF palettes: 10-16 ms a 640x480 frame, a
-    third of a rendered one) in one thread beside the renderer: Pillow does it without
-    holding the GIL. Calls run in order, at most ``PENDING`` behind the caller; an
-    error in one is raised at the next ``submit`` or at ``finish``."""
+    third of a rendered one; a video frame sent down ffmpeg's pipe) in one thread beside
+    the renderer: Pillow and the pipe's write run without holding the GIL. Calls run in
+    order, at most ``PENDING`` behind the caller; an error in one is raised at the next
+    ``submit`` or at ``finish``."""
 
     PENDING = 2
 

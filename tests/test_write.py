@@ -152,18 +152,21 @@ def test_failure_part_way_leaves_nothing_and_keeps_the_old_output(tmp_path, name
 
 
 def test_frames_are_encoded_beside_the_caller_and_its_errors_come_back(tmp_path, monkeypatch):
-    """PNG and GIF frames go to the encoding thread as copies (the caller may reuse its buffer); a
-    failure there (a full disk) reaches the caller and leaves no folder."""
+    """PNG, GIF and video frames go to the encoding thread as copies (the caller may reuse
+    its buffer); a failure there (a full disk) reaches the caller and leaves no folder."""
+    import imageio.v3 as iio
     from PIL import Image
 
     from skincli import write as write_module
 
     buffer = frames(1)[0]
-    for name in ("seq/%02d.png", "a.gif"):
+    for name in ("seq/%02d.png", "a.gif", "a.mp4"):
         with open_writer(tmp_path / name, 10, 3) as writer:
             for value in (10, 20, 30):
                 buffer[:] = value
                 writer.write(buffer)
+    video = iio.imread(tmp_path / "a.mp4", plugin="FFMPEG").astype(int)
+    assert [int(np.abs(frame - value).max()) <= 2 for frame, value in zip(video, (10, 20, 30))] == [True] * 3
     for index, value in enumerate((10, 20, 30)):
         assert (np.asarray(Image.open(tmp_path / "seq" / f"{index:02d}.png")) == value).all()
     gif = Image.open(tmp_path / "a.gif")
@@ -179,7 +182,45 @@ def test_frames_are_encoded_beside_the_caller_and_its_errors_come_back(tmp_path,
     monkeypatch.setattr(write_module, "_write_png", full_disk)
     with pytest.raises(OSError, match="No space left"):
         write_all(tmp_path / "more" / "%02d.png", frames(6))
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.gif", "seq"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.gif", "a.mp4", "seq"]
+
+
+def ffmpeg_children() -> list[int]:
+    """Process ids of this process's ffmpeg children (Linux /proc)."""
+    import os
+    from pathlib import Path
+
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            name, rest = stat.read_text().rsplit(")", 1)
+        except OSError:
+            continue
+        if "ffmpeg" in name and int(rest.split()[1]) == os.getpid():
+            found.append(int(stat.parent.name))
+    return found
+
+
+@pytest.mark.skipif(not __import__("pathlib").Path("/proc/self/stat").exists(), reason="needs /proc")
+def test_an_encoder_that_dies_part_way_fails_the_video_and_leaves_the_old_one(tmp_path):
+    """ffmpeg killed after the first frame: the frames sent from the encoding thread meet
+    a closed pipe, and that error reaches the caller (at a later frame or at the end);
+    the previous video stays, and nothing else is left."""
+    import os
+    import signal
+
+    target = tmp_path / "a.mp4"
+    target.write_bytes(b"previous")
+    images = frames(40, size=(320, 240))
+    with pytest.raises(OSError):
+        with open_writer(target, 10, len(images)) as writer:
+            for index, image in enumerate(images):
+                writer.write(image)
+                if index == 0:
+                    for pid in ffmpeg_children():
+                        os.kill(pid, signal.SIGKILL)
+    assert target.read_bytes() == b"previous"
+    assert [p.name for p in tmp_path.iterdir()] == ["a.mp4"]
 
 
 def test_ctrl_c_part_way_leaves_nothing(tmp_path):
