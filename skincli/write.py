@@ -205,10 +205,13 @@ class Mp4Writer(FrameWriter):
 
     def _write(self, frame) -> None:
         pad = ((0, frame.shape[0] % 2), (0, frame.shape[1] % 2), (0, 0))
+        # A new array either way: the caller may reuse its own while the thread still
+        # sends this one.
         if any(p[1] for p in pad):
             frame = np.pad(frame, pad, mode="edge")
-        # A copy: the caller may reuse its array while the thread still sends this one.
-        self._sending.submit(self._encoder.send, np.array(frame, order="C"))
+        else:
+            frame = np.array(frame, order="C")
+        self._sending.submit(self._encoder.send, frame)
 
     def commit(self) -> None:
         if self._encoder is None:

@@ -1,6 +1,10 @@
 """Frame writers: each format read back (imageio/ffmpeg, Pillow) with the frames and
 size that went in; output kinds by name; nothing partial or replaced on failure."""
 
+import os
+import signal
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -187,9 +191,6 @@ def test_frames_are_encoded_beside_the_caller_and_its_errors_come_back(tmp_path,
 
 def ffmpeg_children() -> list[int]:
     """Process ids of this process's ffmpeg children (Linux /proc)."""
-    import os
-    from pathlib import Path
-
     found = []
     for stat in Path("/proc").glob("[0-9]*/stat"):
         try:
@@ -201,14 +202,11 @@ def ffmpeg_children() -> list[int]:
     return found
 
 
-@pytest.mark.skipif(not __import__("pathlib").Path("/proc/self/stat").exists(), reason="needs /proc")
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
 def test_an_encoder_that_dies_part_way_fails_the_video_and_leaves_the_old_one(tmp_path):
     """ffmpeg killed after the first frame: the frames sent from the encoding thread meet
     a closed pipe, and that error reaches the caller (at a later frame or at the end);
     the previous video stays, and nothing else is left."""
-    import os
-    import signal
-
     target = tmp_path / "a.mp4"
     target.write_bytes(b"previous")
     images = frames(40, size=(320, 240))
@@ -217,7 +215,9 @@ def test_an_encoder_that_dies_part_way_fails_the_video_and_leaves_the_old_one(tm
             for index, image in enumerate(images):
                 writer.write(image)
                 if index == 0:
-                    for pid in ffmpeg_children():
+                    encoders = ffmpeg_children()
+                    assert encoders  # the writer's ffmpeg, found to be killed
+                    for pid in encoders:
                         os.kill(pid, signal.SIGKILL)
     assert target.read_bytes() == b"previous"
     assert [p.name for p in tmp_path.iterdir()] == ["a.mp4"]
