@@ -390,3 +390,15 @@ def test_the_fork_servers_preload_survives_modules_that_cannot_load():
     result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
                             cwd=ROOT, timeout=120)
     assert result.returncode == 0 and result.stdout.strip() == "loaded", result.stderr
+
+
+def test_the_fork_server_ends_without_pythons_shutdown():
+    """Its last client gone, the server (which imported numba and pyrender) ends at
+    once: the atexit handlers registered before the preload never run, and what it
+    printed is still flushed."""
+    script = ("import atexit; atexit.register(print, 'shutdown ran'); "
+              "import skincli.preload; print('loaded', end='')")
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                            cwd=ROOT, timeout=120, env={**os.environ, "PYOPENGL_PLATFORM": "osmesa"})
+    assert (result.returncode, result.stdout) == (0, "loaded"), result.stderr
+
