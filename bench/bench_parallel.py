@@ -1,7 +1,12 @@
 """Parallel rendering benchmarks: ``skincli render`` of 240 cat frames to MP4 with
 ``--jobs 1``, ``--jobs 2`` and as the default run (``--jobs auto``), beside bare pyrender
 drawing and encoding the same frames (bench/bare_video.py, its frames posed beforehand),
-and a 20-job ``skincli batch`` with 1 and 2 local workers. Wall time of whole processes,
+and two independent ``--jobs 1`` processes side by side, each drawing half the frames into
+a video of its own: what two processes gain when they share no work and need no
+coordination. And ``--jobs 1`` traced (bench/traced_render.py): when its first picture
+reaches the writer and how many cores its frames keep busy after that, which bounds what
+any number of processes can gain (``ceiling``). Also a 20-job ``skincli batch`` with 1
+and 2 local workers. Wall time of whole processes,
 the median of a few runs, the variants run in turn so a change in the machine's load
 hits them alike; also the CPU time one process used (user + system, children included),
 which shows how much of the cores it already keeps busy.
@@ -40,16 +45,21 @@ def skincli() -> str:
     return str(candidate) if candidate.exists() else "skincli"
 
 
-def timed(argv: list[str]) -> tuple[float, float]:
-    """(wall seconds, CPU seconds of the process and its children) of one command."""
+def timed(argv: list) -> tuple[float, float]:
+    """(wall seconds, CPU seconds of the processes and their children) of one command,
+    or of several (a list of argvs) started together, until the last has finished."""
+    commands = argv if argv and isinstance(argv[0], list) else [argv]
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     env = {**os.environ, "PYOPENGL_PLATFORM": os.environ.get("PYOPENGL_PLATFORM", "osmesa")}
-    result = subprocess.run(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
+    processes = [subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                  text=True, env=env) for command in commands]
+    errors = [process.communicate()[1] for process in processes]
     wall = time.perf_counter() - start
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    if result.returncode != 0:
-        raise RuntimeError(f"{' '.join(argv)} failed: {result.stderr.strip()}")
+    for command, process, error in zip(commands, processes, errors):
+        if process.returncode != 0:
+            raise RuntimeError(f"{' '.join(command)} failed: {error.strip()}")
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     return wall, cpu
 
@@ -102,6 +112,14 @@ def bare_frames(path: Path, arguments: list[str]) -> None:
              crf=DEFAULT_CRF["mp4"], preset=ENCODER_PRESET)
 
 
+def split_frames(frames: str) -> tuple[str, str]:
+    """Key frames "a:b" -> its halves "a:m" and "m:b". Both draw the frame at m: the
+    two halves are one frame more than the whole."""
+    start, stop = (int(n) for n in frames.split(":"))
+    middle = (start + stop) // 2
+    return f"{start}:{middle}", f"{middle}:{stop}"
+
+
 def render_figures(folder: Path, runs: int, quick: bool) -> dict:
     frames, fps = QUICK_RENDER_FRAMES if quick else RENDER_FRAMES
     output = folder / "cat.mp4"
@@ -112,16 +130,48 @@ def render_figures(folder: Path, runs: int, quick: bool) -> dict:
     def argv(jobs):
         return [skincli(), "-q", "render", *arguments] + ([] if jobs is None else ["--jobs", str(jobs)])
 
+    halves = [folder / "first-half.mp4", folder / "second-half.mp4"]
+
     def clean():
-        output.unlink(missing_ok=True)
+        for path in (output, *halves):
+            path.unlink(missing_ok=True)
 
     variants = {f"jobs {j}": (argv(j), clean) for j in (1, 2)}
     variants["default"] = (argv(None), clean)
+    variants["halves"] = ([[skincli(), "-q", "render", "--frames", half, "--fps", str(fps),
+                            "--jobs", "1", "-o", str(path)]
+                           for half, path in zip(split_frames(frames), halves)], clean)
     variants["bare"] = ([sys.executable, str(ROOT / "bench" / "bare_video.py"), str(bare),
                          str(output)], clean)
+    traces = folder / "traces.jsonl"
+    traced = Path("/proc/stat").exists() and hasattr(os, "sched_getaffinity")
+    if traced:
+        variants["jobs 1 traced"] = ([sys.executable, str(ROOT / "bench" / "traced_render.py"),
+                                      str(traces), "--", *argv(1)[1:]], clean)
     figures = alternate(variants, runs)
     figures["frames"] = _frame_count(output)
+    if traced:  # the first line is the untimed warm-up's
+        figures["ceiling"] = ceiling([json.loads(line) for line in traces.read_text().splitlines()[1:]])
     return figures
+
+
+def ceiling(traces: list[dict], cores: int | None = None) -> dict:
+    """The most that spreading a render's frames over ``cores`` processes could gain
+    (Amdahl's law), from traced ``--jobs 1`` runs: its start up to the first picture
+    stays as it is, and the CPU time of everything after (drawing, encoding) is shared
+    by every core with nothing lost. The second process's own start, GL context and
+    pictures' trip back count as nothing, so no real ``--jobs`` reaches it."""
+    cores = cores or len(os.sched_getaffinity(0))
+    runs = []
+    for trace in traces:
+        after = trace["wall_s"] - trace["first_frame_s"]
+        best = trace["first_frame_s"] + trace["busy_after_s"] / cores
+        runs.append({"wall_s": trace["wall_s"], "first_frame_s": trace["first_frame_s"],
+                     "cores_after": trace["busy_after_s"] / after, "best_s": best,
+                     "ratio": trace["wall_s"] / best})
+    return {"cores": cores, "runs": runs,
+            **{key: statistics.median(run[key] for run in runs)
+               for key in ("wall_s", "first_frame_s", "cores_after", "best_s", "ratio")}}
 
 
 def _frame_count(path: Path) -> int:
@@ -184,6 +234,7 @@ def run(quick: bool = False, runs: int | None = None) -> dict:
         "cores": cores, "quick": quick, "runs": runs,
         "load_average": list(os.getloadavg()),
         "render": {**render, "ratio": render["jobs 1"]["median_s"] / render["jobs 2"]["median_s"],
+                   "halves_ratio": render["jobs 1"]["median_s"] / render["halves"]["median_s"],
                    "bare_ratio": render["bare"]["median_s"] / render["default"]["median_s"]},
         "batch": {**batch, "ratio": batch["workers 1"]["median_s"] / batch["workers 2"]["median_s"]},
     }
@@ -196,7 +247,7 @@ def rows(figures: dict) -> list:
     render, batch = figures["render"], figures["batch"]
     one, two = render["jobs 1"], render["jobs 2"]
     solo, pair = batch["workers 1"], batch["workers 2"]
-    default, bare = render["default"], render["bare"]
+    default, bare, halves = render["default"], render["bare"], render["halves"]
     return [
         Row("end-to-end", f"skincli render cat {render['frames']} frames MP4 (default run)",
             default["median_s"], "s", bare["median_s"], "bare pyrender drawing + encoding",
@@ -211,11 +262,29 @@ def rows(figures: dict) -> list:
         Row("end-to-end", f"skincli render cat {render['frames']} frames MP4 --jobs 2",
             two["median_s"], "s", one["median_s"], "--jobs 1", target=one["median_s"] / 1.3,
             higher_is_better=False, median_s=two["median_s"], best_s=two["best_s"], runs=two["runs"],
-            note=f"--jobs 1 used {one['cpu_s'] / one['median_s']:.2f} cores"),
+            note=f"--jobs 1 used {one['cpu_s'] / one['median_s']:.2f} cores; two independent "
+            f"halves {render['halves_ratio']:.2f}x" + (
+                f"; the ceiling {render['ceiling']['ratio']:.2f}x" if "ceiling" in render else "")),
+        Row("end-to-end", "two independent --jobs 1 processes, half the frames each (the ceiling)",
+            halves["median_s"], "s", one["median_s"], "--jobs 1", higher_is_better=False,
+            median_s=halves["median_s"], best_s=halves["best_s"], runs=halves["runs"],
+            note=f"--jobs 2 took {two['median_s'] / halves['median_s']:.2f}x their time"),
+        *([] if "ceiling" not in render else [ceiling_row(render["ceiling"])]),
         Row("batch", f"skincli batch of {batch['jobs']} jobs ({batch['frames']} frames), 2 workers",
             pair["median_s"], "s", solo["median_s"], "1 worker", higher_is_better=False,
             median_s=pair["median_s"], best_s=pair["best_s"], runs=pair["runs"]),
     ]
+
+
+def ceiling_row(ceiling: dict):
+    from bench.report import Row
+
+    return Row("end-to-end", f"--jobs ceiling on {ceiling['cores']} cores: --jobs 1's start, then "
+               "its frames' CPU time on every core", ceiling["best_s"], "s", ceiling["wall_s"],
+               "--jobs 1 traced", higher_is_better=False, median_s=ceiling["best_s"],
+               runs=len(ceiling["runs"]),
+               note=f"first picture at {ceiling['first_frame_s']:.2f} s; after it the frames kept "
+               f"{ceiling['cores_after']:.2f} cores busy (whole machine, /proc/stat)")
 
 
 def table(figures: dict) -> str:
@@ -224,14 +293,21 @@ def table(figures: dict) -> str:
     # server are not this benchmark's children, so their CPU time is not counted.
     lines = ["| measurement | 1 process | 2 processes | ratio | CPU used by 1 process |",
              "|---|---|---|---|---|"]
-    for label, data, one, two in (
+    for label, data, one, two, ratio in (
             (f"`skincli render` cat, {render['frames']} frames, 640x480 MP4 (--jobs)", render,
-             "jobs 1", "jobs 2"),
+             "jobs 1", "jobs 2", "ratio"),
+            ("the same frames, two independent `--jobs 1` halves side by side", render,
+             "jobs 1", "halves", "halves_ratio"),
             (f"`skincli batch`, {batch['jobs']} jobs, {batch['frames']} frames, 320x240 (--workers)",
-             batch, "workers 1", "workers 2")):
+             batch, "workers 1", "workers 2", "ratio")):
         a, b = data[one], data[two]
-        lines.append(f"| {label} | {a['median_s']:.2f} s | {b['median_s']:.2f} s | {data['ratio']:.2f}x "
+        lines.append(f"| {label} | {a['median_s']:.2f} s | {b['median_s']:.2f} s | {data[ratio]:.2f}x "
                      f"| {a['cpu_s'] / a['median_s']:.2f} cores |")
+    if "ceiling" in render:
+        best = render["ceiling"]
+        lines.append(f"| the ceiling: `--jobs 1` traced, its first picture at {best['first_frame_s']:.2f} s, "
+                     f"then {best['cores_after']:.2f} cores busy, spread over {best['cores']} | "
+                     f"{best['wall_s']:.2f} s | {best['best_s']:.2f} s | {best['ratio']:.2f}x | |")
     return "\n".join(lines)
 
 

@@ -87,3 +87,48 @@ def test_parallel_results_become_rows():
     assert (rows[1].name, rows[1].value, rows[1].unit, rows[1].note) == ("jobs1", 4.5, "s", "240 frames")
     assert (rows[2].name, rows[2].value) == ("batch_s", 12.0)
     assert len(rows) == 3
+
+
+def test_the_jobs_ceiling_is_amdahls_law_over_the_traced_runs():
+    from bench.bench_parallel import ceiling
+
+    # 1 s to the first picture, then 6 CPU-seconds in 4 s (1.5 cores): on 2 cores the
+    # frames take 3 s at best, 4 s in all, 5 / 4 = 1.25x; on 4 cores 1 + 1.5 s.
+    traces = [{"wall_s": 5.0, "first_frame_s": 1.0, "busy_after_s": 6.0},
+              {"wall_s": 7.0, "first_frame_s": 1.0, "busy_after_s": 6.0}]
+    two = ceiling(traces, cores=2)
+    assert two["runs"][0]["best_s"] == pytest.approx(4.0)
+    assert two["runs"][0]["ratio"] == pytest.approx(1.25)
+    assert two["runs"][0]["cores_after"] == pytest.approx(1.5)
+    assert two["runs"][1]["cores_after"] == pytest.approx(1.0)
+    assert two["wall_s"] == pytest.approx(6.0)  # medians over the runs
+    assert two["ratio"] == pytest.approx((1.25 + 1.75) / 2)
+    assert ceiling(traces[:1], cores=4)["best_s"] == pytest.approx(2.5)
+
+
+def test_split_frames_halves_cover_the_whole_range():
+    from bench.bench_parallel import split_frames
+
+    assert split_frames("0:48") == ("0:24", "24:48")
+    assert split_frames("3:12") == ("3:7", "7:12")
+
+
+@pytest.mark.slow
+def test_traced_render_records_the_first_picture_and_the_cpu_time(tmp_path):
+    if not Path("/proc/stat").exists():
+        pytest.skip("reads Linux's /proc/stat")
+    import json
+    import os
+
+    traces, video = tmp_path / "traces.jsonl", tmp_path / "cat.gif"
+    env = {**os.environ, "PYOPENGL_PLATFORM": "osmesa"}
+    for _ in range(2):  # each run appends a line
+        subprocess.run([sys.executable, str(ROOT / "bench" / "traced_render.py"), str(traces), "--",
+                        "-q", "render", "--frames", "0:4", "--size", "64x48", "-o", str(video)],
+                       check=True, env=env)
+    lines = [json.loads(line) for line in traces.read_text().splitlines()]
+    assert len(lines) == 2 and video.exists()
+    for trace in lines:
+        assert trace["frames"] == 5
+        assert 0 < trace["first_frame_s"] < trace["wall_s"]
+        assert trace["busy_before_s"] > 0 and trace["busy_after_s"] >= 0
