@@ -265,7 +265,7 @@ def rows(figures: dict) -> list:
             note=f"--jobs 1 used {one['cpu_s'] / one['median_s']:.2f} cores; two independent "
             f"halves {render['halves_ratio']:.2f}x" + (
                 f"; the ceiling {render['ceiling']['ratio']:.2f}x" if "ceiling" in render else "")),
-        Row("end-to-end", "two independent --jobs 1 processes, half the frames each (the ceiling)",
+        Row("end-to-end", "two independent --jobs 1 processes side by side, half the frames each",
             halves["median_s"], "s", one["median_s"], "--jobs 1", higher_is_better=False,
             median_s=halves["median_s"], best_s=halves["best_s"], runs=halves["runs"],
             note=f"--jobs 2 took {two['median_s'] / halves['median_s']:.2f}x their time"),

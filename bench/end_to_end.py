@@ -13,7 +13,7 @@ import dataclasses
 
 from bench.report import Row, placeholder
 
-PARALLEL_RUNS = 2
+PARALLEL_RUNS = 4
 ROW_FIELDS = {f.name for f in dataclasses.fields(Row)}
 
 
@@ -47,7 +47,9 @@ def as_rows(results) -> list[Row]:
 def run(runs: int, quick: bool) -> list[Row]:
     module = parallel_module()
     if module is not None:
-        # Two timed runs of each variant (after a warm-up) keep make bench to minutes.
+        # Four timed runs of each variant (after a warm-up): on a shared 2-core host the
+        # whole video moves by 20% between runs of the same command, and the --jobs
+        # ratio with it; more runs would make the section longer than the rest together.
         figures = module.run(quick, runs=None if quick else PARALLEL_RUNS)
         return module.rows(figures) if hasattr(module, "rows") else as_rows(figures)
     return [

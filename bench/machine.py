@@ -47,13 +47,18 @@ VECTOR_FEATURES = ("sse4.2", "avx", "avx2", "fma", "avx512f", "avx512bw", "avx51
 
 
 def numba_target() -> dict:
-    """What numba compiles the kernels for: LLVM's name for the host CPU (numba's
-    default target unless NUMBA_CPU_NAME says otherwise) and its vector features."""
+    """What numba compiles the kernels for: LLVM's name for the host CPU and its vector
+    features (numba's default target), or NUMBA_CPU_NAME and NUMBA_CPU_FEATURES where set
+    ("+avx2,-avx512f,...": how an AVX2 machine is emulated on an AVX-512 one)."""
     try:
         import llvmlite.binding as llvm
     except ImportError:
         return {}
-    features = llvm.get_host_cpu_features()
+    configured = os.environ.get("NUMBA_CPU_FEATURES")
+    if configured:
+        features = {flag[1:]: flag[0] == "+" for flag in configured.split(",") if flag[:1] in "+-"}
+    else:
+        features = llvm.get_host_cpu_features()
     return {"cpu_name": os.environ.get("NUMBA_CPU_NAME") or cpu_target(),
             "vector_features": [f for f in VECTOR_FEATURES if features.get(f)]}
 
