@@ -7,6 +7,7 @@ accounts for every job with every output right (bench/batch_simulation.py, small
 
 from __future__ import annotations
 
+import contextlib
 import json
 import operator
 import os
@@ -215,10 +216,8 @@ class Scheduler:
             return len(client.scheduler_info()["workers"])
 
     def stop_workers(self) -> None:
-        """Every worker process of the `dask worker`s, at once (nannies and workers)."""
-        for process in self.workers:
-            os.killpg(process.pid, signal.SIGKILL)
-            process.wait(60)
+        """Every `dask worker` ended, nannies and workers."""
+        self._end_workers()
         self.workers = []
         wait_for(lambda: self.worker_count() == 0, 120, "the workers to leave")
 
@@ -229,11 +228,24 @@ class Scheduler:
             return client.run_on_scheduler(lambda dask_scheduler: dask_scheduler.allowed_failures)
 
     def close(self) -> None:
-        for process in self.workers:
-            os.killpg(process.pid, signal.SIGKILL)
+        self._end_workers()
         self.process.terminate()
-        for process in self.workers + [self.process]:
-            process.wait(60)
+        self.process.wait(60)
+
+    def _end_workers(self) -> None:
+        """SIGTERM to each `dask worker`'s process group, SIGKILL to what is left after
+        30 s: killed outright, their multiprocessing semaphores stayed behind in
+        /dev/shm (24 each run of the suite), their resource tracker killed with them."""
+        for process in self.workers:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(process.pid, signal.SIGTERM)
+        for process in self.workers:
+            try:
+                process.wait(30)
+            except subprocess.TimeoutExpired:
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(process.pid, signal.SIGKILL)
+                process.wait(60)
 
 
 @pytest.mark.slow
