@@ -6,10 +6,10 @@ a video of its own: what two processes gain when they share no work and need no
 coordination. And ``--jobs 1`` traced (bench/traced_render.py): when its first picture
 reaches the writer and how many cores its frames keep busy after that, which bounds what
 any number of processes can gain (``ceiling``). Also a 20-job ``skincli batch`` with 1
-and 2 local workers. Wall time of whole processes,
-the median of a few runs, the variants run in turn so a change in the machine's load
-hits them alike; also the CPU time one process used (user + system, children included),
-which shows how much of the cores it already keeps busy.
+and 2 local workers. Wall time of whole processes, the median of a few runs, the variants
+run in turn so a change in the machine's load hits them alike; also the CPU time one
+process used (user + system, children included), which shows how much of the cores it
+already keeps busy.
 
     .venv/bin/python bench/bench_parallel.py [--quick] [--runs N]
 

@@ -66,8 +66,9 @@ def main(output: str, arguments: list[str]) -> int:
     sys.argv = ["skincli", *arguments]  # run as the command itself is (its signals, its exit)
     status = skincli_main()
     wall = time.perf_counter() - STARTED
-    sampler.samples.append((wall, busy_seconds()))
     sampler.stopping.set()
+    sampler.join()
+    sampler.samples.append((wall, busy_seconds()))
     if status or not frame_times:
         return status or 1
     first = frame_times[0]

@@ -36,10 +36,11 @@ def _load() -> None:
 
 def _exit_at_once() -> None:
     """The fork server's end (its last client, the render, has gone): no interpreter
-    shutdown. Tearing down numba's, pyrender's and numpy's modules took the server 0.4-0.7
-    s after the render had exited, and it holds the render's stderr open until it is gone,
-    so a caller reading that pipe waited as long. Registered last, this atexit handler
-    runs first. Forked workers never run it: multiprocessing ends them with os._exit."""
+    shutdown. Tearing down numba's, pyrender's and numpy's modules took the server
+    0.4-0.7 s after the render had exited, and it holds the render's stderr open until it
+    is gone, so a caller reading that pipe waited as long. Registered last, this atexit
+    handler runs first. Forked workers never run it: multiprocessing ends them with
+    os._exit."""
     for stream in (sys.stdout, sys.stderr):
         try:
             stream.flush()
