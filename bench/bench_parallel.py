@@ -144,7 +144,7 @@ def render_figures(folder: Path, runs: int, quick: bool) -> dict:
     variants["bare"] = ([sys.executable, str(ROOT / "bench" / "bare_video.py"), str(bare),
                          str(output)], clean)
     traces = folder / "traces.jsonl"
-    traced = Path("/proc/stat").exists() and hasattr(os, "sched_getaffinity")
+    traced = Path("/proc/stat").exists()
     if traced:
         variants["jobs 1 traced"] = ([sys.executable, str(ROOT / "bench" / "traced_render.py"),
                                       str(traces), "--", *argv(1)[1:]], clean)
@@ -161,7 +161,9 @@ def ceiling(traces: list[dict], cores: int | None = None) -> dict:
     stays as it is, and the CPU time of everything after (drawing, encoding) is shared
     by every core with nothing lost. The second process's own start, GL context and
     pictures' trip back count as nothing, so no real ``--jobs`` reaches it."""
-    cores = cores or len(os.sched_getaffinity(0))
+    from skincli.parallel import available_cores
+
+    cores = cores or available_cores()
     runs = []
     for trace in traces:
         after = trace["wall_s"] - trace["first_frame_s"]
@@ -229,7 +231,9 @@ def run(quick: bool = False, runs: int | None = None) -> dict:
         folder = Path(scratch)
         render = render_figures(folder, runs, quick)
         batch = batch_figures(folder, runs, quick)
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    from skincli.parallel import available_cores
+
+    cores = available_cores()
     return {
         "cores": cores, "quick": quick, "runs": runs,
         "load_average": list(os.getloadavg()),

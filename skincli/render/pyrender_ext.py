@@ -129,7 +129,7 @@ class ProgramCache(ShaderProgramCache):
     renderer sets in ``light_counts`` before a pass: its loops over directional, point and
     spot lights run to those constants instead of to uniforms. llvmpipe (software GL)
     runs the shader with uniform bounds far slower, the two loops that run no times (no
-    point or spot light) included: the default cat video drawn in one thread took 10.5 s
+    point or spot light) included: the 241-frame cat video drawn in one thread took 10.5 s
     with pyrender's shader and 6.3 s with this one, the same bytes. The counts are in the
     key, so a scene that changes its lights gets a program of its own."""
 
